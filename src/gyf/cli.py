@@ -1,0 +1,275 @@
+"""The ``gyf`` command: ``gyf SUBCOMMAND [--config FILE] [--options]``.
+
+Each subcommand is a typed dataclass parsed by ``tyro``; ``--config FILE``
+(TOML or JSON) sets its defaults, and command-line flags override the file.
+Every user error ends in one line on stderr and exit status 2.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import io
+import json
+import re
+import sys
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import tyro
+
+
+class UserError(Exception):
+    """A problem with the user's input, reported in one line."""
+
+
+@dataclass(frozen=True)
+class EvalCmd:
+    """Run a controller on a scenario and write rollouts.csv, summary.json and series.npz."""
+
+    controller: str = "damping"
+    """Controller name (damping, hold, hold-regular, hold-reversed)."""
+    scenario: str = "drop"
+    """stage, ball, drop, or a training distribution (train_air, train_regular, train_reversed)."""
+    rollouts: int = 100
+    seed: int = 0
+    out: Path = Path("runs/eval")
+    envs: int = 250
+    """Environments stepped together (memory and speed; results depend on it only through the seed stream)."""
+    randomize: bool = True
+    """Domain randomization (friction, restitution, Kp/Kd, trunk mass and CoM)."""
+    noise: bool = True
+    """Observation noise."""
+    action_delay_s: float = 0.02
+    threads: int = 2
+
+
+@dataclass(frozen=True)
+class BenchCmd:
+    """Environment vs raw MuJoCo throughput on the same model; last line is the ratio."""
+
+    envs: int = 64
+    seed: int = 0
+    threads: int = 2
+    repeats: int = 3
+
+
+@dataclass(frozen=True)
+class RenderCmd:
+    """Render one rollout offscreen to an mp4."""
+
+    controller: str = "damping"
+    scenario: str = "drop"
+    seed: int = 0
+    out: Path = Path("runs/rollout.mp4")
+    width: int = 640
+    height: int = 480
+
+
+@dataclass(frozen=True)
+class ModelCmd:
+    """Write the generated Go1 MJCF (with optional stage and ball) to a file."""
+
+    out: Path = Path("go1.xml")
+    stage: bool = False
+    ball: bool = False
+
+
+def _env_cfg(cmd: EvalCmd):
+    from gyf.sim.randomization import RandomizationCfg
+    from gyf.tasks.fall_env import EnvCfg
+    from gyf.tasks.observations import NoiseCfg
+
+    return EnvCfg(
+        num_envs=cmd.envs,
+        action_delay_s=cmd.action_delay_s,
+        nthread=cmd.threads,
+        noise=NoiseCfg(enabled=cmd.noise),
+        randomization=RandomizationCfg(enabled=cmd.randomize),
+    )
+
+
+def _check_names(controller: str, scenario: str) -> None:
+    from gyf.controllers.registry import CONTROLLERS
+    from gyf.tasks.scenarios import SCENARIOS
+
+    if controller not in CONTROLLERS:
+        raise UserError(f"unknown controller {controller!r} (choose from {', '.join(CONTROLLERS)})")
+    if scenario not in SCENARIOS:
+        raise UserError(f"unknown scenario {scenario!r} (choose from {', '.join(SCENARIOS)})")
+
+
+def _check_writable_dir(path: Path) -> None:
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / ".gyf_write_test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as e:
+        raise UserError(f"cannot write to {str(path)!r}: {e.strerror or e}") from None
+
+
+def run_eval(cmd: EvalCmd) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    from gyf.evaluation.runner import METRIC_KEYS, run_rollouts, write_results
+
+    _check_names(cmd.controller, cmd.scenario)
+    for name in ("rollouts", "envs", "threads"):
+        if getattr(cmd, name) <= 0:
+            raise UserError(f"--{name} must be positive, got {getattr(cmd, name)}")
+    _check_writable_dir(cmd.out)
+    result = run_rollouts(cmd.controller, cmd.scenario, cmd.rollouts, cmd.seed, _env_cfg(cmd))
+    write_results(result, cmd.out)
+    s = result.summary
+    table = Table(title=f"{cmd.controller} on {cmd.scenario}: {cmd.rollouts} rollouts, seed {cmd.seed}")
+    table.add_column("metric")
+    table.add_column("mean", justify="right")
+    table.add_column("std", justify="right")
+    for k in METRIC_KEYS:
+        mean, std = s[k]["mean"], s[k]["std"]
+        table.add_row(k, "-" if mean is None else f"{mean:.1f}", "-" if std is None else f"{std:.1f}")
+    for mode, frac in s["final_mode_fraction"].items():
+        table.add_row(f"final mode {mode}", f"{100 * frac:.1f} %", "")
+    table.add_row("unstable resets", str(s["unstable_resets"]), "")
+    Console().print(table)
+    print(f"wrote {cmd.out}/rollouts.csv, summary.json, series.npz in {s['wall_s']:.1f} s")
+
+
+def run_bench(cmd: BenchCmd) -> None:
+    from gyf.evaluation.bench import bench
+
+    if cmd.envs <= 0 or cmd.threads <= 0 or cmd.repeats <= 0:
+        raise UserError("--envs, --threads and --repeats must be positive")
+    r = bench(cmd.envs, cmd.seed, cmd.threads, cmd.repeats)
+    print(f"envs {cmd.envs}, threads {cmd.threads}, best of {cmd.repeats}")
+    print(f"raw MuJoCo:  {r.raw_substeps_per_s:,.0f} physics substeps/s")
+    print(f"environment: {r.env_substeps_per_s:,.0f} physics substeps/s")
+    print(f"throughput ratio env/raw: {r.ratio:.2f}")
+
+
+def run_render(cmd: RenderCmd) -> None:
+    from gyf.evaluation.video import render_rollout
+
+    _check_names(cmd.controller, cmd.scenario)
+    if cmd.out.suffix.lower() != ".mp4":
+        raise UserError(f"--out must end in .mp4, got {str(cmd.out)!r}")
+    if cmd.width <= 0 or cmd.height <= 0:
+        raise UserError("--width and --height must be positive")
+    _check_writable_dir(cmd.out.parent)
+    frames = render_rollout(cmd.controller, cmd.scenario, cmd.seed, cmd.out, cmd.width, cmd.height)
+    print(f"wrote {cmd.out} ({frames} frames at 50 fps)")
+
+
+def run_model(cmd: ModelCmd) -> None:
+    from gyf.robot.go1_model import SceneCfg, go1_xml
+
+    _check_writable_dir(cmd.out.parent if str(cmd.out.parent) else Path("."))
+    cmd.out.write_text(go1_xml(SceneCfg(stage=cmd.stage, ball=cmd.ball)))
+    print(f"wrote {cmd.out}")
+
+
+COMMANDS: dict[str, tuple[type, Callable[[Any], None]]] = {
+    "eval": (EvalCmd, run_eval),
+    "bench": (BenchCmd, run_bench),
+    "render": (RenderCmd, run_render),
+    "model": (ModelCmd, run_model),
+}
+
+
+def load_config(cls: type, path: Path) -> Any:
+    """A ``cls`` instance with the defaults overridden by a TOML or JSON file."""
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise UserError(f"cannot read config file {str(path)!r}: {e.strerror or e}") from None
+    try:
+        data = json.loads(text) if path.suffix.lower() == ".json" else tomllib.loads(text)
+    except (json.JSONDecodeError, tomllib.TOMLDecodeError) as e:
+        raise UserError(f"malformed config file {str(path)!r}: {e}") from None
+    if not isinstance(data, dict):
+        raise UserError(f"malformed config file {str(path)!r}: expected a table of keys")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        raise UserError(f"config file {str(path)!r}: unknown key(s) {', '.join(unknown)} (valid: {', '.join(fields)})")
+    base = cls()
+    values = {}
+    for key, value in data.items():
+        default = getattr(base, key)
+        if isinstance(default, Path):
+            value = Path(value) if isinstance(value, str) else value
+        if isinstance(default, bool) != isinstance(value, bool) or not isinstance(value, type(default)):
+            if not (isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool)):
+                raise UserError(
+                    f"config file {str(path)!r}: key {key!r} must be {type(default).__name__}, got {value!r}"
+                )
+            value = float(value)
+        values[key] = value
+    return dataclasses.replace(base, **values)
+
+
+def _tyro_error_line(text: str) -> str:
+    """The first message line of tyro's boxed error output."""
+    for line in text.splitlines():
+        line = re.sub(r"[\u2500-\u257f|]", "", line).strip()
+        if re.fullmatch(r"[-+ ]*", line) or re.fullmatch(r"[-+ ]*[A-Z][a-z ]+[-+ ]*", line):
+            continue  # box borders and the box title
+        if line:
+            return line
+    return "invalid arguments"
+
+
+def _parse(name: str, cls: type, argv: list[str]) -> Any:
+    default = cls()
+    if "--config" in argv:
+        i = argv.index("--config")
+        if i + 1 >= len(argv):
+            raise UserError("--config needs a file path")
+        default = load_config(cls, Path(argv[i + 1]))
+        argv = argv[:i] + argv[i + 2 :]
+    if "-h" in argv or "--help" in argv:
+        return tyro.cli(cls, args=argv, default=default, prog=f"gyf {name}")
+    buf = io.StringIO()
+    try:
+        with contextlib.redirect_stderr(buf), contextlib.redirect_stdout(buf):
+            return tyro.cli(cls, args=argv, default=default, prog=f"gyf {name}")
+    except SystemExit as e:
+        if e.code:
+            raise UserError(_tyro_error_line(buf.getvalue())) from None
+        raise
+
+
+def _usage() -> str:
+    lines = ["usage: gyf {" + ",".join(COMMANDS) + "} [--config FILE] [options]", ""]
+    for name, (cls, _) in COMMANDS.items():
+        lines.append(f"  {name:8s} {(cls.__doc__ or '').strip()}")
+    lines.append("\nRun 'gyf COMMAND --help' for a command's options.")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help"):
+        print(_usage())
+        return 0 if argv else 2
+    name, rest = argv[0], argv[1:]
+    try:
+        if name not in COMMANDS:
+            raise UserError(f"unknown command {name!r} (choose from {', '.join(COMMANDS)})")
+        cls, fn = COMMANDS[name]
+        fn(_parse(name, cls, rest))
+    except UserError as e:
+        print(f"gyf {name}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"gyf {name}: interrupted", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

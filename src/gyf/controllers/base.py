@@ -1,0 +1,40 @@
+"""The one controller interface every policy implements (built-in, learned, the guardian)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+
+@dataclass
+class PDCommand:
+    """What a controller sends each 50 Hz step.
+
+    q_target: (n, 12) joint targets (rad).
+    kp_scale: (n,) multiplier of each environment's Kp (1 = normal PD, 0 = damping).
+    """
+
+    q_target: np.ndarray
+    kp_scale: np.ndarray
+
+
+class Controller(Protocol):
+    """A 50 Hz policy over the 3-step observation history."""
+
+    name: str
+
+    def reset(self, ids: np.ndarray) -> None:
+        """Forget any internal state of environments ``ids`` (new episode)."""
+
+    def act(self, obs_history: np.ndarray) -> PDCommand:
+        """obs_history: (n, 138) = [o_{k-2}, o_{k-1}, o_k] -> the command for step k."""
+
+
+def mix_commands(use_first: np.ndarray, first: PDCommand, second: PDCommand) -> PDCommand:
+    """Per environment, ``first`` where use_first (n,) is True, else ``second``."""
+    return PDCommand(
+        q_target=np.where(use_first[:, None], first.q_target, second.q_target),
+        kp_scale=np.where(use_first, first.kp_scale, second.kp_scale),
+    )

@@ -1,0 +1,63 @@
+"""Environment throughput against raw MuJoCo on the same model and states (``gyf bench``).
+
+Both sides step the same drop-scenario starts with the regular pose as PD
+target, on the same number of threads. Raw = one ``Batch.step`` call per
+control step with nothing else; env = the full evaluation loop (delayed PD
+commands, domain randomization, observations with noise, controller, metrics,
+ball and mode bookkeeping). Throughput counts physics substeps.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from mujoco import batch as mjbatch
+
+from gyf.evaluation.runner import run_rollouts
+from gyf.sim.batch_sim import SUBSTEPS
+from gyf.tasks.fall_env import EnvCfg
+from gyf.tasks.modes import REGULAR
+from gyf.tasks.scenarios import Kinematics, get_scenario
+
+
+@dataclass(frozen=True)
+class BenchResult:
+    raw_substeps_per_s: float
+    env_substeps_per_s: float
+
+    @property
+    def ratio(self) -> float:
+        return self.env_substeps_per_s / self.raw_substeps_per_s
+
+
+def raw_throughput(num_envs: int, steps: int, seed: int, nthread: int) -> float:
+    sc = get_scenario("drop")
+    kin = Kinematics(sc.scene)
+    st = sc.sample(kin, np.random.default_rng(seed), num_envs)
+    b = mjbatch.Batch(kin.model, num_envs, nthread=nthread)
+    b.bind("qpos")[:] = st.qpos
+    b.bind("qvel")[:] = st.qvel
+    b.bind("ctrl")[:] = REGULAR.q
+    b.forward()
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        b.step(nstep=SUBSTEPS)
+    return num_envs * steps * SUBSTEPS / (time.perf_counter() - t0)
+
+
+def env_throughput(num_envs: int, seed: int, nthread: int) -> float:
+    res = run_rollouts("hold-regular", "drop", num_envs, seed, EnvCfg(num_envs=num_envs, nthread=nthread), show_progress=False)
+    steps = res.contact_series_n.shape[1]
+    return num_envs * steps / res.wall_s
+
+
+def bench(num_envs: int = 64, seed: int = 0, nthread: int = 2, repeats: int = 3) -> BenchResult:
+    """Best of ``repeats`` for each side, interleaved so both see the same machine load."""
+    steps = int(round(get_scenario("drop").horizon_s / 0.02))
+    raw, env = [], []
+    for _ in range(repeats):
+        raw.append(raw_throughput(num_envs, steps, seed, nthread))
+        env.append(env_throughput(num_envs, seed, nthread))
+    return BenchResult(max(raw), max(env))

@@ -1,0 +1,91 @@
+"""The paper's safety metrics, at physics rate (paper, "Metrics").
+
+Per rollout, over its whole horizon:
+
+* peak contact force (N): max over substeps of the total contact force on the
+  robot's rigid bodies except the feet, sum over bodies of |F_contact,b|;
+* peak base jerk (m/s³): max |a_t - a_{t-1}| / dt of the trunk CoM acceleration;
+* peak base net force (N): max |a_t| * m_trunk;
+* peak base acceleration (m/s²): max |a_t|.
+
+a_t is the kinematic acceleration (gravity removed from MuJoCo's
+``framelinacc``, so free fall reads |a| = g and jerk 0).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+GRAVITY_W = np.array([0.0, 0.0, -9.81])
+
+
+def kinematic_acc(framelinacc_w: np.ndarray) -> np.ndarray:
+    """MuJoCo's framelinacc reads a - g (an accelerometer); return a, same shape (..., 3)."""
+    return framelinacc_w + GRAVITY_W
+
+
+def non_foot_contact_force(contact_w: np.ndarray, non_foot_body_ids: np.ndarray) -> np.ndarray:
+    """Total contact force on the non-foot robot bodies: (n, S, nbody, 3) -> (n, S)."""
+    return np.linalg.norm(contact_w[:, :, non_foot_body_ids], axis=-1).sum(axis=-1)
+
+
+def jerk_magnitude(acc: np.ndarray, prev_acc: np.ndarray, dt_s: float) -> np.ndarray:
+    """|da/dt| per substep by backward differences: acc (n, S, 3), prev_acc (n, 3) -> (n, S)."""
+    full = np.concatenate([prev_acc[:, None], acc], axis=1)
+    return np.linalg.norm(np.diff(full, axis=1), axis=-1) / dt_s
+
+
+@dataclass
+class RolloutMetrics:
+    """Peaks (n,) and physics-rate series (n, T) of one batch of rollouts."""
+
+    peak_contact_force_n: np.ndarray
+    peak_base_jerk_m_s3: np.ndarray
+    peak_base_net_force_n: np.ndarray
+    peak_base_acc_m_s2: np.ndarray
+    contact_force_series_n: np.ndarray
+    torque_series_nm: np.ndarray
+
+
+class MetricAccumulator:
+    """Running peaks over control steps; the first substep of a rollout has no jerk."""
+
+    def __init__(self, num_envs: int, num_steps: int, substeps: int, dt_s: float, base_mass_kg: np.ndarray):
+        self.dt_s = dt_s
+        self.base_mass_kg = base_mass_kg  # (n,)
+        self.peak_contact = np.zeros(num_envs)
+        self.peak_jerk = np.zeros(num_envs)
+        self.peak_acc = np.zeros(num_envs)
+        self.prev_acc: np.ndarray | None = None
+        self.contact_series = np.zeros((num_envs, num_steps * substeps), dtype=np.float32)
+        self.torque_series = np.zeros((num_envs, num_steps * substeps), dtype=np.float32)
+        self.k = 0
+        self.substeps = substeps
+
+    def update(self, acc_w: np.ndarray, contact_n: np.ndarray, torque: np.ndarray) -> None:
+        """acc_w (n, S, 3) kinematic acceleration, contact_n (n, S) non-foot force, torque (n, S, 12)."""
+        acc_mag = np.linalg.norm(acc_w, axis=-1)
+        if self.prev_acc is None:
+            jerk = jerk_magnitude(acc_w[:, 1:], acc_w[:, 0], self.dt_s)
+        else:
+            jerk = jerk_magnitude(acc_w, self.prev_acc, self.dt_s)
+        self.prev_acc = acc_w[:, -1]
+        np.maximum(self.peak_jerk, jerk.max(axis=1), out=self.peak_jerk)
+        np.maximum(self.peak_acc, acc_mag.max(axis=1), out=self.peak_acc)
+        np.maximum(self.peak_contact, contact_n.max(axis=1), out=self.peak_contact)
+        s = slice(self.k * self.substeps, (self.k + 1) * self.substeps)
+        self.contact_series[:, s] = contact_n
+        self.torque_series[:, s] = np.linalg.norm(torque, axis=-1)
+        self.k += 1
+
+    def result(self) -> RolloutMetrics:
+        return RolloutMetrics(
+            peak_contact_force_n=self.peak_contact.copy(),
+            peak_base_jerk_m_s3=self.peak_jerk.copy(),
+            peak_base_net_force_n=self.peak_acc * self.base_mass_kg,
+            peak_base_acc_m_s2=self.peak_acc.copy(),
+            contact_force_series_n=self.contact_series,
+            torque_series_nm=self.torque_series,
+        )

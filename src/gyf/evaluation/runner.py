@@ -1,0 +1,143 @@
+"""Run a controller on a scenario for N seeded rollouts and write the results.
+
+Outputs in ``out_dir``: ``rollouts.csv`` (one row per rollout), ``summary.json``
+(means and standard deviations over the stable rollouts) and ``series.npz``
+(physics-rate non-foot contact force and joint-torque magnitude per rollout).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+from gyf.controllers.base import mix_commands
+from gyf.controllers.builtin import HoldController
+from gyf.controllers.registry import make_controller
+from gyf.evaluation.metrics import MetricAccumulator, kinematic_acc, non_foot_contact_force
+from gyf.robot.go1_model import PHYSICS_DT_S
+from gyf.sim.batch_sim import SUBSTEPS
+from gyf.tasks.fall_env import EnvCfg, FallEnv
+from gyf.tasks.modes import MODE_NAMES, Mode
+from gyf.tasks.scenarios import get_scenario
+
+METRIC_KEYS = ("peak_contact_force_n", "peak_base_jerk_m_s3", "peak_base_net_force_n", "peak_base_acc_m_s2")
+
+
+@dataclass(frozen=True)
+class EvalResult:
+    summary: dict
+    peaks: dict[str, np.ndarray]  # metric -> (N,), NaN for unstable rollouts
+    final_mode: np.ndarray  # (N,) Mode values
+    unstable: np.ndarray  # (N,) bool
+    contact_series_n: np.ndarray  # (N, T) float32
+    torque_series_nm: np.ndarray  # (N, T) float32
+    wall_s: float
+
+
+def run_rollouts(
+    controller: str,
+    scenario: str,
+    rollouts: int,
+    seed: int,
+    env_cfg: EnvCfg = EnvCfg(),
+    show_progress: bool = True,
+) -> EvalResult:
+    if rollouts <= 0:
+        raise ValueError(f"rollouts must be positive, got {rollouts}")
+    sc = get_scenario(scenario)
+    batch = min(env_cfg.num_envs, rollouts)
+    cfg = EnvCfg(batch, env_cfg.action_delay_s, env_cfg.nthread, env_cfg.noise, env_cfg.randomization)
+    env = FallEnv(sc, cfg, seed)
+    ctrl = make_controller(controller, batch)
+    working = HoldController(batch)  # stand-in working policy until the handover
+    steps = env.horizon_steps
+    peaks = {k: np.full(rollouts, np.nan) for k in METRIC_KEYS}
+    final_mode = np.zeros(rollouts, dtype=np.int64)
+    unstable_all = np.zeros(rollouts, dtype=bool)
+    contact = np.zeros((rollouts, steps * SUBSTEPS), dtype=np.float32)
+    torque = np.zeros((rollouts, steps * SUBSTEPS), dtype=np.float32)
+    t0 = time.perf_counter()
+    with Progress(
+        TextColumn(f"{controller} on {scenario}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total} rollouts"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        disable=not show_progress,
+        transient=False,
+    ) as progress:
+        task = progress.add_task("eval", total=rollouts)
+        for start in range(0, rollouts, batch):
+            k = min(batch, rollouts - start)
+            obs = env.reset()
+            ctrl.reset(np.arange(batch))
+            acc = MetricAccumulator(batch, steps, SUBSTEPS, PHYSICS_DT_S, env.sim.body_mass[:, env.sim.trunk_id].copy())
+            bad = np.zeros(batch, dtype=bool)
+            for _ in range(steps):
+                cmd = ctrl.act(obs)
+                if not env.active.all():
+                    cmd = mix_commands(env.active, cmd, working.act(obs))
+                out = env.step(cmd)
+                r = out.record
+                acc.update(
+                    kinematic_acc(r.base_acc_w),
+                    non_foot_contact_force(r.contact_w, env.sim.non_foot_body_ids),
+                    r.torque,
+                )
+                bad |= out.unstable
+                obs = out.obs_history
+            res = acc.result()
+            sl = slice(start, start + k)
+            ok = ~bad[:k]
+            for key in METRIC_KEYS:
+                vals = getattr(res, key)[:k].copy()
+                vals[~ok] = np.nan
+                peaks[key][sl] = vals
+            final_mode[sl] = np.where(ok, env.modes()[:k], Mode.NONE)
+            unstable_all[sl] = bad[:k]
+            contact[sl] = res.contact_force_series_n[:k]
+            torque[sl] = res.torque_series_nm[:k]
+            progress.update(task, advance=k)
+    wall = time.perf_counter() - t0
+    summary = _summarize(controller, scenario, rollouts, seed, peaks, final_mode, unstable_all, wall)
+    return EvalResult(summary, peaks, final_mode, unstable_all, contact, torque, wall)
+
+
+def _summarize(controller, scenario, rollouts, seed, peaks, final_mode, unstable, wall) -> dict:
+    ok = ~unstable
+    summary: dict = {"controller": controller, "scenario": scenario, "rollouts": rollouts, "seed": seed}
+    for key in METRIC_KEYS:
+        v = peaks[key][ok]
+        summary[key] = {"mean": float(v.mean()) if v.size else None, "std": float(v.std()) if v.size else None}
+    modes = final_mode[ok]
+    summary["final_mode_fraction"] = {
+        MODE_NAMES[m]: float((modes == m).mean()) if modes.size else 0.0
+        for m in (Mode.REGULAR, Mode.REVERSED, Mode.STANDING, Mode.NONE)
+    }
+    summary["unstable_resets"] = int(unstable.sum())
+    summary["wall_s"] = round(wall, 2)
+    return summary
+
+
+def write_results(result: EvalResult, out_dir: Path) -> None:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with open(out_dir / "rollouts.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["rollout", *METRIC_KEYS, "final_mode", "unstable"])
+        for i in range(len(result.final_mode)):
+            vals = ["" if np.isnan(result.peaks[k][i]) else f"{result.peaks[k][i]:.4f}" for k in METRIC_KEYS]
+            w.writerow([i, *vals, MODE_NAMES[Mode(result.final_mode[i])], int(result.unstable[i])])
+    (out_dir / "summary.json").write_text(json.dumps(result.summary, indent=2) + "\n")
+    np.savez_compressed(
+        out_dir / "series.npz",
+        dt_s=PHYSICS_DT_S,
+        contact_force_n=result.contact_series_n,
+        torque_magnitude_nm=result.torque_series_nm,
+        unstable=result.unstable,
+    )

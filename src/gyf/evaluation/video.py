@@ -1,0 +1,42 @@
+"""Offscreen video of one rollout (``gyf render``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import imageio.v2 as imageio
+import mujoco
+import numpy as np
+
+from gyf.controllers.base import mix_commands
+from gyf.controllers.builtin import HoldController
+from gyf.controllers.registry import make_controller
+from gyf.tasks.fall_env import EnvCfg, FallEnv
+from gyf.tasks.scenarios import get_scenario
+from gyf.sim.batch_sim import CONTROL_DT_S
+
+
+def render_rollout(
+    controller: str, scenario: str, seed: int, out: Path, width: int = 640, height: int = 480, env_cfg: EnvCfg = EnvCfg()
+) -> int:
+    """Render one rollout at the control rate (50 fps) to ``out`` (mp4); returns the frame count."""
+    cfg = EnvCfg(1, env_cfg.action_delay_s, 1, env_cfg.noise, env_cfg.randomization)
+    env = FallEnv(get_scenario(scenario), cfg, seed)
+    ctrl = make_controller(controller, 1)
+    working = HoldController(1)
+    obs = env.reset()
+    model = env.sim.batch.get_model(0)
+    data = mujoco.MjData(model)
+    frames = []
+    with mujoco.Renderer(model, height=height, width=width) as renderer:
+        for _ in range(env.horizon_steps):
+            cmd = ctrl.act(obs)
+            cmd = mix_commands(env.active, cmd, working.act(obs))
+            obs = env.step(cmd).obs_history
+            env.sim.batch.get_data(0, data)
+            mujoco.mj_forward(model, data)
+            renderer.update_scene(data, camera="track")
+            frames.append(renderer.render().copy())
+    out.parent.mkdir(parents=True, exist_ok=True)
+    imageio.mimwrite(out, np.stack(frames), fps=round(1.0 / CONTROL_DT_S), macro_block_size=8)
+    return len(frames)

@@ -1,0 +1,193 @@
+"""N Go1 simulations stepped together on a thread pool, at physics rate.
+
+Built on ``mujoco.batch.Batch``: every simulation is one state row (including
+the solver warm start, so consecutive control steps continue exactly as a single
+``MjData`` would), and one C call runs all simulations' substeps across the
+cores and records what the metrics and rewards need after every substep. No
+Python runs per simulation or per substep.
+
+Joint PD runs inside the engine (position actuators): ``tau = kp (q* - q) - kd
+q_dot``, clamped at the torque limits. ``kp`` and ``kd`` are per simulation
+(domain randomization), and a controller can scale ``kp`` per simulation every
+step (``kp_scale = 0`` is the Damping mode).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+from mujoco import batch as mjbatch
+
+from gyf.robot import go1_constants as c
+from gyf.robot.go1_model import BALL_PARK_POS, PHYSICS_DT_S, SceneCfg, build_model
+
+CONTROL_DT_S = 0.02  # [PAPER] 50 Hz controllers
+SUBSTEPS = round(CONTROL_DT_S / PHYSICS_DT_S)
+# A simulation whose speed passes this has blown up even without a MuJoCo warning.
+DIVERGED_QVEL = 1.0e3
+
+
+@dataclass(frozen=True)
+class SimCfg:
+    """Batched simulation settings."""
+
+    num_envs: int = 64
+    action_delay_s: float = 0.02  # [PAPER] 20 ms motor delay
+    nthread: int = 2  # both cores of the reference machine
+    scene: SceneCfg = field(default_factory=SceneCfg)
+
+
+@dataclass
+class StepRecord:
+    """What one control step recorded, at physics rate (S = SUBSTEPS substeps).
+
+    base_acc_w: (n, S, 3) trunk CoM linear acceleration, world frame (m/s²).
+    contact_w:  (n, S, nbody, 3) net contact force on each body, world frame (N).
+    torque:     (n, S, 12) joint torques (N·m).
+    unstable:   (n,) True where the simulation went unstable during the step.
+    """
+
+    base_acc_w: np.ndarray
+    contact_w: np.ndarray
+    torque: np.ndarray
+    unstable: np.ndarray
+
+
+class BatchSim:
+    """The Go1 scene replicated ``num_envs`` times."""
+
+    def __init__(self, cfg: SimCfg):
+        if cfg.num_envs <= 0:
+            raise ValueError(f"num_envs must be positive, got {cfg.num_envs}")
+        delay_substeps = cfg.action_delay_s / PHYSICS_DT_S
+        if cfg.action_delay_s < 0 or abs(delay_substeps - round(delay_substeps)) > 1e-9:
+            raise ValueError(
+                f"action_delay_s must be a non-negative multiple of {PHYSICS_DT_S} s, "
+                f"got {cfg.action_delay_s}"
+            )
+        self.cfg = cfg
+        self.n = cfg.num_envs
+        self.model = build_model(cfg.scene)
+        self.batch = mjbatch.Batch(self.model, cfg.num_envs, nthread=cfg.nthread)
+        m = self.model
+        self.nbody = m.nbody
+        self.qpos = self.batch.bind("qpos")  # (n, nq) live state view
+        self.qvel = self.batch.bind("qvel")  # (n, nv)
+        self.warmstart = self.batch.bind("qacc_warmstart")
+        self.ctrl = self.batch.bind("ctrl")
+        self._gain = self.batch.expand("actuator_gainprm")  # (n, 12, 10)
+        self._bias = self.batch.expand("actuator_biasprm")  # (n, 12, 10)
+        self.geom_friction = self.batch.expand("geom_friction")  # (n, ngeom, 3)
+        self.geom_solref = self.batch.expand("geom_solref")  # (n, ngeom, 2)
+        self.body_mass = self.batch.expand("body_mass")  # (n, nbody)
+        self.body_ipos = self.batch.expand("body_ipos")  # (n, nbody, 3)
+        # Per-simulation nominal PD gains (randomized per episode), (n, 12).
+        self.kp = np.full((self.n, c.NUM_JOINTS), c.KP_DEFAULT)
+        self.kd = np.full((self.n, c.NUM_JOINTS), c.KD_DEFAULT)
+
+        self.delay_substeps = int(round(delay_substeps))
+        # Action history at control rate; slot 0 is the newest.
+        self._history_len = math.ceil(self.delay_substeps / SUBSTEPS) + 1
+        self._actions = np.zeros((self._history_len, self.n, c.NUM_JOINTS))
+        # Substep j of a step uses the action issued at (j - delay) substeps.
+        self._ctrl_slot = np.array(
+            [math.ceil((self.delay_substeps - j) / SUBSTEPS) for j in range(SUBSTEPS)]
+        )
+        self._ctrl = np.zeros((self.n, SUBSTEPS, c.NUM_JOINTS))
+        self._warn_total = np.zeros(self.n, dtype=np.int64)
+
+        self.trunk_id = m.body("trunk").id
+        self.foot_body_ids = np.array([m.body(f).id for f in c.FOOT_NAMES])
+        robot = [i for i in range(m.nbody) if m.body_rootid[i] == self.trunk_id]
+        self.robot_body_ids = np.array(robot)
+        self.non_foot_body_ids = np.array([i for i in robot if i not in self.foot_body_ids])
+        self.ground_geom_ids = np.array(
+            [m.geom(g).id for g in ("floor", "stage") if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g) >= 0]
+        )
+        self.has_ball = cfg.scene.ball
+        if self.has_ball:
+            jnt = m.joint("ball_free")
+            self.ball_qpos_adr = int(jnt.qposadr[0])
+            self.ball_qvel_adr = int(jnt.dofadr[0])
+            self.ball_body_id = m.body("ball").id
+        self.robot_qpos = slice(0, 19)
+        self.robot_qvel = slice(0, 18)
+        self._sensor_acc = slice(0, 3)
+        self._out: dict = {}
+        self._apply_gains(np.arange(self.n), np.ones(self.n))
+        self.reset_default(np.arange(self.n))
+
+    # --- state ----------------------------------------------------------------
+    def reset_default(self, ids: np.ndarray) -> None:
+        """Model defaults (ball parked), zero actions."""
+        self.batch.reset(ids, stage=mujoco.mjtStage.mjSTAGE_NONE)
+        self._actions[:, ids] = 0.0
+        self._warn_total[ids] = self.batch.warning[ids, :, 0].sum(axis=1)
+
+    def set_state(self, ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, q_target: np.ndarray) -> None:
+        """Start simulations ``ids`` at (qpos (k, nq), qvel (k, nv)).
+
+        The action history is filled with ``q_target`` (k, 12), so the delayed
+        first substeps hold that pose rather than zero angles.
+        """
+        self.batch.reset(ids, stage=mujoco.mjtStage.mjSTAGE_NONE)
+        self.qpos[ids] = qpos
+        self.qvel[ids] = qvel
+        self.warmstart[ids] = 0.0
+        self.ctrl[ids] = q_target
+        self._actions[:, ids] = q_target[None]
+        self.batch.forward(ids)
+        self._warn_total[ids] = self.batch.warning[ids, :, 0].sum(axis=1)
+
+    def park_ball(self, ids: np.ndarray) -> None:
+        """Take the ball out of the scene for simulations ``ids``."""
+        a, v = self.ball_qpos_adr, self.ball_qvel_adr
+        self.qpos[ids, a : a + 3] = BALL_PARK_POS
+        self.qpos[ids, a + 3 : a + 7] = (1.0, 0.0, 0.0, 0.0)
+        self.qvel[ids, v : v + 6] = 0.0
+
+    # --- gains ----------------------------------------------------------------
+    def _apply_gains(self, ids: np.ndarray, kp_scale: np.ndarray) -> None:
+        kp = self.kp[ids] * kp_scale[:, None]
+        self._gain[ids, :, 0] = kp
+        self._bias[ids, :, 1] = -kp
+        self._bias[ids, :, 2] = -self.kd[ids]
+
+    # --- stepping ---------------------------------------------------------------
+    def step(self, action: np.ndarray, kp_scale: np.ndarray | None = None) -> StepRecord:
+        """Advance every simulation by one control step.
+
+        action: (n, 12) joint targets (rad), clipped to the joint ranges.
+        kp_scale: (n,) multiplier of each simulation's Kp this step (0 = damping).
+        """
+        all_ids = np.arange(self.n)
+        self._apply_gains(all_ids, np.ones(self.n) if kp_scale is None else kp_scale)
+        self._actions = np.roll(self._actions, 1, axis=0)
+        self._actions[0] = np.clip(action, c.JOINT_LOWER_RAD, c.JOINT_UPPER_RAD)
+        self._ctrl[:] = self._actions[self._ctrl_slot].transpose(1, 0, 2)
+        out = self.batch.rollout(
+            SUBSTEPS,
+            control=self._ctrl,
+            record=("sensordata", "cfrc_ext", "actuator_force"),
+            out=self._out or None,
+        )
+        self._out = out
+        warn = self.batch.warning[:, :, 0].sum(axis=1)
+        bad_state = ~np.isfinite(self.qpos).all(axis=1) | ~np.isfinite(self.qvel).all(axis=1)
+        bad_state |= np.abs(self.qvel[:, self.robot_qvel]).max(axis=1) > DIVERGED_QVEL
+        unstable = (warn > self._warn_total) | bad_state
+        self._warn_total = warn
+        return StepRecord(
+            base_acc_w=out["sensordata"][:, :, self._sensor_acc].copy(),
+            contact_w=out["cfrc_ext"][:, :, :, 3:6].copy(),
+            torque=out["actuator_force"].copy(),
+            unstable=unstable,
+        )
+
+    @property
+    def last_action(self) -> np.ndarray:
+        """(n, 12) the newest action, as clipped and sent to the motors."""
+        return self._actions[0]

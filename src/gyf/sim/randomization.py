@@ -1,0 +1,73 @@
+"""Domain randomization, resampled per episode (paper: "Sim-to-real transfer").
+
+The paper randomizes ground friction and restitution, Kp and Kd, base mass and
+CoM position without publishing ranges; ours follow MuJoCo Playground's Go1
+where it has one (friction, trunk mass, CoM) and are documented in
+docs/simulation.md.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gyf.robot import go1_constants as c
+from gyf.sim.batch_sim import BatchSim
+
+
+@dataclass(frozen=True)
+class RandomizationCfg:
+    enabled: bool = True
+    friction: tuple[float, float] = (0.4, 1.0)  # ground sliding friction
+    restitution: tuple[float, float] = (0.0, 0.4)  # ground coefficient of restitution
+    kp_scale: tuple[float, float] = (0.9, 1.1)
+    kd_scale: tuple[float, float] = (0.9, 1.1)
+    trunk_mass_delta_kg: tuple[float, float] = (-1.0, 1.0)
+    trunk_com_shift_m: float = 0.03  # each axis uniform in +-this
+
+
+# MuJoCo's default contact (time constant 0.02 s, damping ratio 1) as stiffness and
+# damping, so that restitution changes the damping alone and not the stiffness.
+CONTACT_TIMECONST_S = 0.02
+CONTACT_STIFFNESS = 1.0 / CONTACT_TIMECONST_S**2
+CONTACT_CRITICAL_DAMPING = 2.0 / CONTACT_TIMECONST_S
+
+
+def damping_ratio_for_restitution(e: np.ndarray) -> np.ndarray:
+    """Contact damping ratio whose bounce has coefficient of restitution e.
+
+    A damped spring contact rebounds with e = exp(-zeta pi / sqrt(1 - zeta^2)); inverted.
+    """
+    e = np.asarray(e, dtype=float)
+    log_e = np.log(np.clip(e, 1e-12, 1.0))
+    return np.where(e <= 0.0, 1.0, -log_e / np.sqrt(np.pi**2 + log_e**2))
+
+
+def ground_solref(restitution: np.ndarray) -> np.ndarray:
+    """(k, 2) MuJoCo solref in (-stiffness, -damping) form for ground restitution (k,)."""
+    zeta = damping_ratio_for_restitution(restitution)
+    return np.stack([np.full_like(zeta, -CONTACT_STIFFNESS), -CONTACT_CRITICAL_DAMPING * zeta], axis=1)
+
+
+def apply_randomization(sim: BatchSim, ids: np.ndarray, cfg: RandomizationCfg, rng: np.random.Generator) -> None:
+    """Draw new physical parameters for simulations ``ids`` (nominal values when disabled)."""
+    k = len(ids)
+    g = sim.ground_geom_ids
+    trunk = sim.trunk_id
+    if not cfg.enabled:
+        sim.geom_friction[np.ix_(ids, g, [0])] = 1.0
+        sim.geom_solref[ids[:, None], g[None, :]] = ground_solref(np.zeros(k))[:, None]
+        sim.kp[ids] = c.KP_DEFAULT
+        sim.kd[ids] = c.KD_DEFAULT
+        sim.body_mass[ids, trunk] = c.TRUNK_MASS
+        sim.body_ipos[ids, trunk] = c.TRUNK_COM
+        return
+    friction = rng.uniform(*cfg.friction, size=(k, 1))
+    sim.geom_friction[ids[:, None], g[None, :], 0] = friction
+    sim.geom_solref[ids[:, None], g[None, :]] = ground_solref(rng.uniform(*cfg.restitution, size=k))[:, None]
+    sim.kp[ids] = c.KP_DEFAULT * rng.uniform(*cfg.kp_scale, size=(k, 1))
+    sim.kd[ids] = c.KD_DEFAULT * rng.uniform(*cfg.kd_scale, size=(k, 1))
+    sim.body_mass[ids, trunk] = c.TRUNK_MASS + rng.uniform(*cfg.trunk_mass_delta_kg, size=k)
+    shift = rng.uniform(-cfg.trunk_com_shift_m, cfg.trunk_com_shift_m, size=(k, 3))
+    sim.body_ipos[ids, trunk] = np.asarray(c.TRUNK_COM) + shift

@@ -1,0 +1,139 @@
+"""The falling environment: batched sim + a scenario's starts + noise, randomization and the ball.
+
+Reached by evaluation and (later) training through ``reset`` and ``step``; no
+RL-library types appear here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from gyf.controllers.base import PDCommand
+from gyf.sim.batch_sim import CONTROL_DT_S, BatchSim, SimCfg, StepRecord
+from gyf.sim.randomization import RandomizationCfg, apply_randomization
+from gyf.tasks.modes import classify_modes
+from gyf.tasks.observations import (
+    FOOT_CONTACT_THRESHOLD_N,
+    NoiseCfg,
+    ObsHistory,
+    add_noise,
+    observation,
+    projected_gravity,
+)
+from gyf.tasks.scenarios import Kinematics, Scenario
+
+# A ball that has not touched the robot by then has missed it and is taken away.
+BALL_TIMEOUT_S = 1.0
+
+
+@dataclass(frozen=True)
+class EnvCfg:
+    num_envs: int = 256
+    action_delay_s: float = 0.02
+    nthread: int = 2
+    noise: NoiseCfg = field(default_factory=NoiseCfg)
+    randomization: RandomizationCfg = field(default_factory=RandomizationCfg)
+
+
+@dataclass
+class EnvStep:
+    """One control step's result.
+
+    obs_history: (n, 138) observations after the step.
+    record: physics-rate records of the step (see ``StepRecord``).
+    active: (n,) True where the controller under test drove this step.
+    unstable: (n,) True where the simulation went unstable and was reset.
+    """
+
+    obs_history: np.ndarray
+    record: StepRecord
+    active: np.ndarray
+    unstable: np.ndarray
+
+
+class FallEnv:
+    def __init__(self, scenario: Scenario, cfg: EnvCfg, seed: int):
+        self.scenario = scenario
+        self.cfg = cfg
+        self.n = cfg.num_envs
+        self.rng = np.random.default_rng(seed)
+        self.sim = BatchSim(SimCfg(cfg.num_envs, cfg.action_delay_s, cfg.nthread, scenario.scene))
+        self.kin = Kinematics(scenario.scene)
+        self.history = ObsHistory(self.n)
+        self.step_count = np.zeros(self.n, dtype=np.int64)
+        self.active = np.zeros(self.n, dtype=bool)
+        self.ball_touched = np.zeros(self.n, dtype=bool)
+        self.ball_gone = np.ones(self.n, dtype=bool)
+        self.foot_contact = np.zeros((self.n, 4), dtype=bool)
+        self.initial_q_target = np.zeros((self.n, 12))
+        self.unstable_resets = 0
+
+    @property
+    def horizon_steps(self) -> int:
+        return int(round(self.scenario.horizon_s / CONTROL_DT_S))
+
+    def reset(self, ids: np.ndarray | None = None) -> np.ndarray:
+        """Draw fresh starts for ``ids`` (all by default); returns the (n, 138) history."""
+        ids = np.arange(self.n) if ids is None else np.asarray(ids)
+        st = self.scenario.sample(self.kin, self.rng, len(ids))
+        apply_randomization(self.sim, ids, self.cfg.randomization, self.rng)
+        self.sim.set_state(ids, st.qpos, st.qvel, st.q_target)
+        self.initial_q_target[ids] = st.q_target
+        self.step_count[ids] = 0
+        self.active[ids] = self.scenario.handover == "start"
+        self.ball_touched[ids] = False
+        self.ball_gone[ids] = not self.sim.has_ball
+        self.foot_contact[ids] = False
+        obs = self._observe(ids)
+        self.history.reset(ids, obs)
+        return self.history.flat()
+
+    def _observe(self, ids: np.ndarray) -> np.ndarray:
+        s = self.sim
+        obs = observation(s.qpos[ids, :19], s.qvel[ids, :18], self.foot_contact[ids], s.last_action[ids])
+        return add_noise(obs, self.cfg.noise, self.rng)
+
+    def step(self, cmd: PDCommand) -> EnvStep:
+        rec = self.sim.step(cmd.q_target, cmd.kp_scale)
+        was_active = self.active.copy()
+        self.step_count += 1
+        self.foot_contact = np.linalg.norm(rec.contact_w[:, -1, self.sim.foot_body_ids], axis=-1) > FOOT_CONTACT_THRESHOLD_N
+        if self.sim.has_ball:
+            self._update_ball(rec)
+        unstable = rec.unstable
+        if unstable.any():
+            bad = np.flatnonzero(unstable)
+            self.unstable_resets += len(bad)
+            self.reset(bad)
+        obs = self._observe(np.arange(self.n))
+        return EnvStep(self.history.push(obs), rec, was_active, unstable)
+
+    def _update_ball(self, rec: StepRecord) -> None:
+        """Hand over at first contact; take the ball away once it has left the robot (or missed)."""
+        in_contact = (np.linalg.norm(rec.contact_w[:, :, self.sim.ball_body_id], axis=-1) > 0).any(axis=1)
+        first = in_contact & ~self.ball_touched
+        self.ball_touched |= in_contact
+        if self.scenario.handover == "ball_contact":
+            self.active |= first
+        timeout = self.step_count * CONTROL_DT_S >= BALL_TIMEOUT_S
+        remove = ~self.ball_gone & ((self.ball_touched & ~in_contact) | timeout)
+        if remove.any():
+            ids = np.flatnonzero(remove)
+            self.sim.park_ball(ids)
+            self.ball_gone[ids] = True
+            if self.scenario.handover == "ball_contact":
+                self.active[ids] = True  # a ball that missed still hands over
+
+    def modes(self) -> np.ndarray:
+        """Current stable mode of every environment, (n,) (values of ``Mode``)."""
+        s = self.sim
+        q = s.qpos[:, 3:7]
+        return classify_modes(
+            height_m=s.qpos[:, 2],
+            gravity_b=projected_gravity(q),
+            lin_vel_w=s.qvel[:, 0:3],
+            ang_vel_b=s.qvel[:, 3:6],
+            foot_contact=self.foot_contact,
+        )

@@ -1,0 +1,118 @@
+"""The three stable modes: nominal states and a classifier.
+
+Nominal state of a mode = (joint angles q (12,), trunk height h (m), projected
+gravity g (3,)), the target of the transition rewards. Heights are where the
+trunk origin settles under the default PD (Kp 20, Kd 0.5) holding q on flat
+ground (measured by ``tests/test_modes.py``); see ``docs/simulation.md`` for
+how each pose was chosen.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+
+PI = np.pi
+
+
+class Mode(IntEnum):
+    NONE = 0
+    REGULAR = 1
+    REVERSED = 2
+    STANDING = 3
+
+
+MODE_NAMES = {Mode.NONE: "none", Mode.REGULAR: "regular", Mode.REVERSED: "reversed", Mode.STANDING: "standing"}
+
+
+@dataclass(frozen=True)
+class NominalState:
+    q: np.ndarray  # (12,) joint angles, legs FR, FL, RR, RL x (hip, thigh, calf)
+    height_m: float  # trunk origin height
+    gravity_b: np.ndarray  # (3,) projected gravity in the body frame
+    quat_wxyz: np.ndarray  # (4,) a trunk orientation of the mode (yaw 0)
+
+
+def _legs(fr, fl, rr, rl) -> np.ndarray:
+    return np.array([*fr, *fl, *rr, *rl], dtype=float)
+
+
+# Regular: legged_gym's Go1 stance (hips splayed 0.1 rad, rear thighs 0.2 rad further
+# back so the support polygon spans the forward-biased CoM).
+REGULAR = NominalState(
+    q=_legs((-0.1, 0.8, -1.5), (0.1, 0.8, -1.5), (-0.1, 1.0, -1.5), (0.1, 1.0, -1.5)),
+    height_m=0.28,
+    gravity_b=np.array([0.0, 0.0, -1.0]),
+    quat_wxyz=np.array([1.0, 0.0, 0.0, 0.0]),
+)
+# Reversed: rolled over by pi about x, each thigh swung over the back by pi (within the
+# 4.501 rad limit). Front and rear thigh offsets are swapped relative to REGULAR so the
+# stance is the regular one mirrored front-to-back: the support polygon again surrounds
+# the CoM and the joints carry the same small static torques (< 6 N·m, sag 0.25 rad).
+# The hip signs flip because the body's y axis points the other way.
+REVERSED = NominalState(
+    q=_legs((0.1, PI + 1.0, -1.5), (-0.1, PI + 1.0, -1.5), (0.1, PI + 0.8, -1.5), (-0.1, PI + 0.8, -1.5)),
+    height_m=0.28,
+    gravity_b=np.array([0.0, 0.0, 1.0]),
+    quat_wxyz=np.array([0.0, 1.0, 0.0, 0.0]),
+)
+# Standing: nose up (pitch -90 deg) on the hind feet, front legs folded, hind calves at
+# -1.3 rad and hind thighs solved so the whole-body CoM lies above the hind feet.
+STANDING = NominalState(
+    q=_legs((0.0, 1.0, -2.6), (0.0, 1.0, -2.6), (0.0, 2.218, -1.3), (0.0, 2.218, -1.3)),
+    height_m=0.547,
+    gravity_b=np.array([-1.0, 0.0, 0.0]),
+    quat_wxyz=np.array([np.cos(-PI / 4), 0.0, np.sin(-PI / 4), 0.0]),
+)
+NOMINAL = {Mode.REGULAR: REGULAR, Mode.REVERSED: REVERSED, Mode.STANDING: STANDING}
+
+
+@dataclass(frozen=True)
+class ModeThresholds:
+    """Classifier thresholds (documented in docs/simulation.md)."""
+
+    gz_flat: float = 0.8  # |g_z| above this: belly or back facing the ground
+    gz_upright: float = 0.5  # |g_z| below this and g_x < -gx_nose_up: standing
+    gx_nose_up: float = 0.8
+    min_height_frac: float = 0.6  # trunk at least this fraction of the nominal height
+    max_lin_speed_m_s: float = 0.5  # "settled"
+    max_ang_speed_rad_s: float = 1.5
+
+
+def classify_modes(
+    height_m: np.ndarray,
+    gravity_b: np.ndarray,
+    lin_vel_w: np.ndarray,
+    ang_vel_b: np.ndarray,
+    foot_contact: np.ndarray,
+    th: ModeThresholds = ModeThresholds(),
+) -> np.ndarray:
+    """Mode of each state, (n,) int (values of ``Mode``).
+
+    height_m (n,), gravity_b (n, 3), lin_vel_w (n, 3), ang_vel_b (n, 3),
+    foot_contact (n, 4) bool in FR, FL, RR, RL order.
+    A flat mode needs all four feet on the ground carrying the trunk (not lying on it)
+    and the robot settled; standing needs both hind feet down, front feet up.
+    """
+    settled = (np.linalg.norm(lin_vel_w, axis=1) < th.max_lin_speed_m_s) & (
+        np.linalg.norm(ang_vel_b, axis=1) < th.max_ang_speed_rad_s
+    )
+    four_feet = foot_contact.all(axis=1)
+    gz = gravity_b[:, 2]
+    out = np.full(height_m.shape, Mode.NONE, dtype=np.int64)
+    regular = settled & four_feet & (gz < -th.gz_flat) & (height_m > th.min_height_frac * REGULAR.height_m)
+    reversed_ = settled & four_feet & (gz > th.gz_flat) & (height_m > th.min_height_frac * REVERSED.height_m)
+    standing = (
+        settled
+        & foot_contact[:, 2:].all(axis=1)
+        & ~foot_contact[:, :2].any(axis=1)
+        & (np.abs(gz) < th.gz_upright)
+        & (gravity_b[:, 0] < -th.gx_nose_up)
+        & (height_m > th.min_height_frac * STANDING.height_m)
+    )
+    out[regular] = Mode.REGULAR
+    out[reversed_] = Mode.REVERSED
+    out[standing] = Mode.STANDING
+    return out

@@ -1,0 +1,92 @@
+"""The paper's observation o_k = [omega, q, q_dot, g, c, a_{k-1}] (46,) and its 3-step history."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+OBS_DIM = 46
+HISTORY = 3
+OBS_HISTORY_DIM = OBS_DIM * HISTORY  # 138
+FOOT_CONTACT_THRESHOLD_N = 1.0
+
+# Slices of o_k.
+ANG_VEL = slice(0, 3)
+JOINT_POS = slice(3, 15)
+JOINT_VEL = slice(15, 27)
+GRAVITY = slice(27, 30)
+FOOT_CONTACT = slice(30, 34)
+LAST_ACTION = slice(34, 46)
+
+
+@dataclass(frozen=True)
+class NoiseCfg:
+    """Uniform observation noise half-widths (legged_gym's defaults for a quadruped)."""
+
+    enabled: bool = True
+    ang_vel_rad_s: float = 0.2
+    joint_pos_rad: float = 0.01
+    joint_vel_rad_s: float = 1.5
+    gravity: float = 0.05
+
+
+def quat_rotate_inverse(quat_wxyz: np.ndarray, v_w: np.ndarray) -> np.ndarray:
+    """World vectors v_w (n, 3) expressed in the body frames of quat_wxyz (n, 4)."""
+    w = quat_wxyz[:, :1]
+    u = quat_wxyz[:, 1:]
+    t = 2.0 * np.cross(u, v_w)
+    return v_w - w * t + np.cross(u, t)
+
+
+def projected_gravity(quat_wxyz: np.ndarray) -> np.ndarray:
+    """Unit gravity direction in the body frame, (n, 3); (0, 0, -1) when level."""
+    down = np.zeros((quat_wxyz.shape[0], 3))
+    down[:, 2] = -1.0
+    return quat_rotate_inverse(quat_wxyz, down)
+
+
+def observation(
+    qpos: np.ndarray, qvel: np.ndarray, foot_contact: np.ndarray, last_action: np.ndarray
+) -> np.ndarray:
+    """o_k, (n, 46), from robot qpos (n, 19), qvel (n, 18), foot_contact (n, 4), last_action (n, 12)."""
+    n = qpos.shape[0]
+    obs = np.empty((n, OBS_DIM))
+    obs[:, ANG_VEL] = qvel[:, 3:6]  # free-joint angular velocity is already in the body frame
+    obs[:, JOINT_POS] = qpos[:, 7:19]
+    obs[:, JOINT_VEL] = qvel[:, 6:18]
+    obs[:, GRAVITY] = projected_gravity(qpos[:, 3:7])
+    obs[:, FOOT_CONTACT] = foot_contact
+    obs[:, LAST_ACTION] = last_action
+    return obs
+
+
+def add_noise(obs: np.ndarray, cfg: NoiseCfg, rng: np.random.Generator) -> np.ndarray:
+    """o_k plus uniform noise on the sensed parts (contacts and last action are exact)."""
+    if not cfg.enabled:
+        return obs
+    scale = np.zeros(OBS_DIM)
+    scale[ANG_VEL] = cfg.ang_vel_rad_s
+    scale[JOINT_POS] = cfg.joint_pos_rad
+    scale[JOINT_VEL] = cfg.joint_vel_rad_s
+    scale[GRAVITY] = cfg.gravity
+    return obs + rng.uniform(-1.0, 1.0, obs.shape) * scale
+
+
+class ObsHistory:
+    """[o_{k-2}, o_{k-1}, o_k] per environment, (n, 138), oldest first."""
+
+    def __init__(self, num_envs: int):
+        self.buf = np.zeros((num_envs, HISTORY, OBS_DIM))
+
+    def reset(self, ids: np.ndarray, obs: np.ndarray) -> None:
+        """Fill the history of ``ids`` with their first observation (k, 46)."""
+        self.buf[ids] = obs[:, None, :]
+
+    def push(self, obs: np.ndarray) -> np.ndarray:
+        self.buf[:, :-1] = self.buf[:, 1:]
+        self.buf[:, -1] = obs
+        return self.flat()
+
+    def flat(self) -> np.ndarray:
+        return self.buf.reshape(self.buf.shape[0], OBS_HISTORY_DIM).copy()
