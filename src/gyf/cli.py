@@ -47,6 +47,19 @@ class EvalCmd:
 
 
 @dataclass(frozen=True)
+class SuiteCmd:
+    """Every evaluation scenario with every listed controller; writes a markdown table."""
+
+    controllers: tuple[str, ...] = ("damping", "hold")
+    scenarios: tuple[str, ...] = ("stage", "ball", "drop")
+    rollouts: int = 5000
+    seed: int = 0
+    out: Path = Path("runs/suite")
+    envs: int = 250
+    threads: int = 2
+
+
+@dataclass(frozen=True)
 class BenchCmd:
     """Environment vs raw MuJoCo throughput on the same model; last line is the ratio."""
 
@@ -139,6 +152,29 @@ def run_eval(cmd: EvalCmd) -> None:
     print(f"wrote {cmd.out}/rollouts.csv, summary.json, series.npz in {s['wall_s']:.1f} s")
 
 
+def run_suite(cmd: SuiteCmd) -> None:
+    from gyf.evaluation.runner import run_rollouts, write_results
+    from gyf.evaluation.suite import suite_table
+
+    for c in cmd.controllers:
+        for sc in cmd.scenarios:
+            _check_names(c, sc)
+    if cmd.rollouts <= 0 or cmd.envs <= 0 or cmd.threads <= 0:
+        raise UserError("--rollouts, --envs and --threads must be positive")
+    _check_writable_dir(cmd.out)
+    env_cfg = _env_cfg(EvalCmd(envs=cmd.envs, threads=cmd.threads))
+    summaries = []
+    for sc in cmd.scenarios:
+        for c in cmd.controllers:
+            result = run_rollouts(c, sc, cmd.rollouts, cmd.seed, env_cfg)
+            write_results(result, cmd.out / f"{sc}_{c}")
+            summaries.append(result.summary)
+    table = suite_table(summaries)
+    (cmd.out / "results.md").write_text(table)
+    print(table)
+    print(f"wrote {cmd.out}/results.md and one folder per cell")
+
+
 def run_bench(cmd: BenchCmd) -> None:
     from gyf.evaluation.bench import bench
 
@@ -174,6 +210,7 @@ def run_model(cmd: ModelCmd) -> None:
 
 COMMANDS: dict[str, tuple[type, Callable[[Any], None]]] = {
     "eval": (EvalCmd, run_eval),
+    "suite": (SuiteCmd, run_suite),
     "bench": (BenchCmd, run_bench),
     "render": (RenderCmd, run_render),
     "model": (ModelCmd, run_model),

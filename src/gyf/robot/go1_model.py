@@ -112,7 +112,7 @@ def go1_xml(scene: SceneCfg = SceneCfg()) -> str:
     if scene.ball:
         ball = f"""    <body name="ball" pos="{_vec(BALL_PARK_POS)}" gravcomp="1">
       <freejoint name="ball_free"/>
-      <geom name="ball" type="sphere" size="{BALL_RADIUS_M}" mass="{BALL_MASS_KG}" material="ball"
+      <geom name="ball" type="sphere" size="{BALL_RADIUS_M}" mass="{BALL_MASS_KG}" material="ball" solmix="0"
             contype="{BALL_BIT}" conaffinity="{WORLD_BIT | TRUNK_BIT | LEGS_BIT}"/>
     </body>"""
     legs = "".join(_leg_xml(leg) for leg in c.LEG_NAMES)

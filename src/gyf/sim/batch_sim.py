@@ -125,7 +125,7 @@ class BatchSim:
         """Model defaults (ball parked), zero actions."""
         self.batch.reset(ids, stage=mujoco.mjtStage.mjSTAGE_NONE)
         self._actions[:, ids] = 0.0
-        self._warn_total[ids] = self.batch.warning[ids, :, 0].sum(axis=1)
+        self._warn_total[ids] = self.batch.warning[ids, :, 1].sum(axis=1)
 
     def set_state(self, ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, q_target: np.ndarray) -> None:
         """Start simulations ``ids`` at (qpos (k, nq), qvel (k, nv)).
@@ -140,7 +140,7 @@ class BatchSim:
         self.ctrl[ids] = q_target
         self._actions[:, ids] = q_target[None]
         self.batch.forward(ids)
-        self._warn_total[ids] = self.batch.warning[ids, :, 0].sum(axis=1)
+        self._warn_total[ids] = self.batch.warning[ids, :, 1].sum(axis=1)
 
     def park_ball(self, ids: np.ndarray) -> None:
         """Take the ball out of the scene for simulations ``ids``."""
@@ -175,7 +175,7 @@ class BatchSim:
             out=self._out or None,
         )
         self._out = out
-        warn = self.batch.warning[:, :, 0].sum(axis=1)
+        warn = self.batch.warning[:, :, 1].sum(axis=1)
         bad_state = ~np.isfinite(self.qpos).all(axis=1) | ~np.isfinite(self.qvel).all(axis=1)
         bad_state |= np.abs(self.qvel[:, self.robot_qvel]).max(axis=1) > DIVERGED_QVEL
         unstable = (warn > self._warn_total) | bad_state

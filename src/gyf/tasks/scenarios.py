@@ -61,6 +61,11 @@ def uniform_quat(rng: np.random.Generator, k: int) -> np.ndarray:
     return q / np.linalg.norm(q, axis=1, keepdims=True)
 
 
+_SPHERE, _CAPSULE, _CYLINDER, _BOX = (
+    int(t) for t in (mujoco.mjtGeom.mjGEOM_SPHERE, mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_BOX)
+)
+
+
 class Kinematics:
     """Forward kinematics on one scratch MjData, for placing sampled robots."""
 
@@ -84,15 +89,17 @@ class Kinematics:
         low = np.inf
         for g in self.robot_geoms:
             size, pos, rot = m.geom_size[g], d.geom_xpos[g], d.geom_xmat[g].reshape(3, 3)
-            t = m.geom_type[g]
-            if t == mujoco.mjtGeom.mjGEOM_SPHERE:
+            t = int(m.geom_type[g])
+            if t == _SPHERE:
                 z = pos[2] - size[0]
-            elif t in (mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_CYLINDER):
+            elif t in (_CAPSULE, _CYLINDER):
                 half_axis = abs(rot[2, 2]) * size[1]
                 radial = size[0] * np.sqrt(max(0.0, 1.0 - rot[2, 2] ** 2))
-                z = pos[2] - half_axis - (size[0] if t == mujoco.mjtGeom.mjGEOM_CAPSULE else radial)
-            else:  # box
+                z = pos[2] - half_axis - (size[0] if t == _CAPSULE else radial)
+            elif t == _BOX:
                 z = pos[2] - np.abs(rot[2, :]) @ size[:3]
+            else:
+                raise ValueError(f"no lowest-point rule for geom type {t}")
             low = min(low, z)
         return float(low)
 

@@ -1,0 +1,73 @@
+"""Bad input: one line on stderr naming the problem, exit status 2, no traceback."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from gyf.cli import main
+
+
+def run_cli(*args):
+    p = subprocess.run([sys.executable, "-m", "gyf.cli", *args], capture_output=True, text=True, timeout=120)
+    return p.returncode, p.stdout, p.stderr
+
+
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["eval", "--scenario", "moon"], "unknown scenario 'moon'"),
+        (["eval", "--controller", "jetpack"], "unknown controller 'jetpack'"),
+        (["eval", "--rollouts", "0"], "--rollouts must be positive"),
+        (["eval", "--rollouts", "-5"], "--rollouts must be positive"),
+        (["eval", "--rollouts", "many"], "--rollouts"),
+        (["eval", "--out", "/proc/gyf-cannot-write"], "cannot write to '/proc/gyf-cannot-write'"),
+        (["eval", "--no-such-flag"], "Unrecognized options"),
+        (["render", "--out", "clip.gif"], "--out must end in .mp4"),
+        (["fly"], "unknown command 'fly'"),
+    ],
+)
+def test_bad_input_gives_one_line_error(args, needle):
+    code, out, err = run_cli(*args)
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert needle in lines[0]
+    assert "Traceback" not in err
+
+
+def test_malformed_and_unknown_config_files(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("rollouts = [\n")
+    assert main(["eval", "--config", str(bad)]) == 2
+    assert "malformed config file" in capsys.readouterr().err
+    unknown = tmp_path / "unknown.toml"
+    unknown.write_text("rollout = 5\n")
+    assert main(["eval", "--config", str(unknown)]) == 2
+    assert "unknown key(s) rollout" in capsys.readouterr().err
+    wrong_type = tmp_path / "type.json"
+    wrong_type.write_text(json.dumps({"rollouts": "ten"}))
+    assert main(["eval", "--config", str(wrong_type)]) == 2
+    assert "key 'rollouts' must be int" in capsys.readouterr().err
+    missing = tmp_path / "missing.toml"
+    assert main(["eval", "--config", str(missing)]) == 2
+    assert "cannot read config file" in capsys.readouterr().err
+
+
+def test_config_file_sets_defaults_and_flags_override(tmp_path):
+    cfg = tmp_path / "eval.toml"
+    out = tmp_path / "res"
+    cfg.write_text(f'controller = "hold"\nscenario = "drop"\nrollouts = 3\nenvs = 3\nseed = 7\nout = "{out}"\n')
+    assert main(["eval", "--config", str(cfg), "--rollouts", "2", "--envs", "2"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["controller"] == "hold" and summary["seed"] == 7 and summary["rollouts"] == 2
+
+
+def test_render_writes_an_mp4(tmp_path):
+    out = tmp_path / "clip.mp4"
+    code, stdout, err = run_cli("render", "--scenario", "drop", "--out", str(out), "--width", "96", "--height", "64")
+    assert code == 0, err
+    data = out.read_bytes()
+    assert len(data) > 1000 and data[4:8] == b"ftyp"  # an MP4 container
+    assert "150 frames" in stdout

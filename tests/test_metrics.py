@@ -1,0 +1,49 @@
+"""Safety metrics on small hand-computed cases."""
+
+import numpy as np
+import pytest
+
+from gyf.evaluation.metrics import MetricAccumulator, jerk_magnitude, kinematic_acc, non_foot_contact_force
+
+
+def test_kinematic_acc_removes_the_accelerometer_gravity():
+    at_rest = np.array([[[0.0, 0.0, 9.81]]])
+    np.testing.assert_allclose(kinematic_acc(at_rest), 0.0, atol=1e-12)
+    free_fall = np.zeros((1, 1, 3))
+    np.testing.assert_allclose(kinematic_acc(free_fall)[0, 0], [0, 0, -9.81])
+
+
+def test_jerk_is_backward_difference_over_dt():
+    prev = np.array([[0.0, 0.0, 0.0]])
+    acc = np.array([[[3.0, 4.0, 0.0], [3.0, 4.0, 0.0], [0.0, 0.0, 0.0]]])
+    jerk = jerk_magnitude(acc, prev, 0.005)
+    np.testing.assert_allclose(jerk, [[5.0 / 0.005, 0.0, 5.0 / 0.005]])
+
+
+def test_contact_force_sums_body_magnitudes_except_feet():
+    contact = np.zeros((1, 2, 4, 3))
+    contact[0, 0, 1] = [3.0, 0.0, 4.0]  # |F| = 5 on a non-foot body
+    contact[0, 0, 2] = [0.0, 0.0, 12.0]  # 12 on another non-foot body
+    contact[0, 0, 3] = [0.0, 0.0, 100.0]  # a foot: ignored
+    f = non_foot_contact_force(contact, np.array([1, 2]))
+    np.testing.assert_allclose(f, [[17.0, 0.0]])
+
+
+def test_accumulator_peaks_net_force_and_series():
+    mass = np.array([5.0, 2.0])
+    acc = MetricAccumulator(num_envs=2, num_steps=2, substeps=2, dt_s=0.01, base_mass_kg=mass)
+    a1 = np.array([[[0, 0, 1.0], [0, 0, 2.0]], [[0, 0, 0.0], [0, 0, 0.0]]])
+    a2 = np.array([[[0, 0, 2.0], [0, 0, -6.0]], [[0, 0, 0.0], [0, 0, 1.0]]])
+    contact = np.array([[1.0, 7.0], [0.0, 2.0]])
+    torque = np.zeros((2, 2, 12))
+    torque[0, 1, :2] = [3.0, 4.0]
+    acc.update(a1, contact, torque)
+    acc.update(a2, contact * 0.5, torque)
+    r = acc.result()
+    # Env 0: accelerations 1, 2, 2, -6 -> jerks (first substep skipped) 100, 0, 800.
+    np.testing.assert_allclose(r.peak_base_jerk_m_s3, [800.0, 100.0])
+    np.testing.assert_allclose(r.peak_base_acc_m_s2, [6.0, 1.0])
+    np.testing.assert_allclose(r.peak_base_net_force_n, [30.0, 2.0])
+    np.testing.assert_allclose(r.peak_contact_force_n, [7.0, 2.0])
+    np.testing.assert_allclose(r.contact_force_series_n[0], [1.0, 7.0, 0.5, 3.5])
+    np.testing.assert_allclose(r.torque_series_nm[0], [0.0, 5.0, 0.0, 5.0])

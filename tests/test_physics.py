@@ -1,0 +1,130 @@
+"""Physics facts the simulation must reproduce."""
+
+import numpy as np
+import pytest
+
+from gyf.evaluation.metrics import jerk_magnitude, kinematic_acc
+from gyf.robot import go1_constants as c
+from gyf.robot.go1_model import PHYSICS_DT_S, SceneCfg
+from gyf.sim.batch_sim import SUBSTEPS, BatchSim, SimCfg
+from gyf.sim.randomization import RandomizationCfg, apply_randomization
+from gyf.tasks.modes import REGULAR, REVERSED, Mode, classify_modes
+from gyf.tasks.observations import FOOT_CONTACT_THRESHOLD_N, projected_gravity
+
+
+def start(sim, z, nominal, qvel=None):
+    n = sim.n
+    qpos = np.tile(sim.model.qpos0, (n, 1))
+    qpos[:, 2] = z
+    qpos[:, 3:7] = nominal.quat_wxyz
+    qpos[:, 7:19] = nominal.q
+    sim.set_state(np.arange(n), qpos, np.zeros((n, sim.model.nv)) if qvel is None else qvel, np.tile(nominal.q, (n, 1)))
+
+
+def hold(sim, q, steps):
+    rec = None
+    for _ in range(steps):
+        rec = sim.step(np.tile(q, (sim.n, 1)))
+    return rec
+
+
+def test_free_fall_has_acceleration_g_and_zero_jerk():
+    sim = BatchSim(SimCfg(num_envs=2))
+    start(sim, 1.5, REGULAR)
+    accs = []
+    for _ in range(10):  # 0.2 s, still 1.3 m above ground
+        accs.append(kinematic_acc(sim.step(np.tile(REGULAR.q, (2, 1))).base_acc_w))
+    acc = np.concatenate(accs, axis=1)  # (2, 40, 3)
+    np.testing.assert_allclose(acc[..., 2], -9.81, atol=1e-6)
+    np.testing.assert_allclose(acc[..., :2], 0.0, atol=1e-6)
+    jerk = jerk_magnitude(acc[:, 1:], acc[:, 0], PHYSICS_DT_S)
+    assert jerk.max() < 1e-3
+
+
+@pytest.mark.parametrize("nominal,mode", [(REGULAR, Mode.REGULAR), (REVERSED, Mode.REVERSED)])
+def test_pd_holds_flat_mode_pose_at_its_height(nominal, mode):
+    sim = BatchSim(SimCfg(num_envs=2))
+    start(sim, nominal.height_m + 0.06, nominal)
+    rec = hold(sim, nominal.q, 150)  # 3 s
+    h = sim.qpos[:, 2]
+    np.testing.assert_allclose(h, nominal.height_m, atol=0.015)
+    g = projected_gravity(sim.qpos[:, 3:7])
+    np.testing.assert_allclose(g, np.tile(nominal.gravity_b, (2, 1)), atol=0.05)
+    contact = np.linalg.norm(rec.contact_w[:, -1, sim.foot_body_ids], axis=-1)
+    # The feet carry the whole weight (12.744 kg) and nothing else touches.
+    vertical = rec.contact_w[:, -1, sim.foot_body_ids, 2].sum(axis=1)
+    np.testing.assert_allclose(vertical, 12.744 * 9.81, rtol=0.01)
+    non_foot = np.linalg.norm(rec.contact_w[:, -1, sim.non_foot_body_ids], axis=-1).sum(axis=1)
+    assert non_foot.max() < 1e-6
+    modes = classify_modes(h, g, sim.qvel[:, :3], sim.qvel[:, 3:6], contact > FOOT_CONTACT_THRESHOLD_N)
+    assert (modes == mode).all()
+
+
+def test_torque_is_clamped_at_the_motor_limits():
+    sim = BatchSim(SimCfg(num_envs=1, action_delay_s=0.0))
+    start(sim, 1.0, REGULAR)
+    sim.qpos[0, 7:10] = [-0.8, 0.0, -2.8]
+    sim.batch.forward()
+    target = REGULAR.q.copy()
+    target[[0, 1, 2]] = [0.863, 4.5, -0.888]  # Kp * error = 33, 90, 38 N·m: beyond every limit
+    rec = sim.step(target[None])
+    tau = rec.torque[0, 0]
+    np.testing.assert_allclose(np.abs(tau[:3]), c.TORQUE_LIMITS_NM[:3], rtol=1e-9)
+
+
+def test_damping_mode_torque_is_minus_kd_times_velocity():
+    sim = BatchSim(SimCfg(num_envs=1, action_delay_s=0.0))
+    qvel = np.zeros((1, sim.model.nv))
+    qvel[0, 6:18] = np.linspace(-2, 2, 12)
+    start(sim, 1.0, REGULAR, qvel)
+    rec = sim.step(np.zeros((1, 12)), kp_scale=np.zeros(1))
+    # First substep: torque from the initial velocities, Kp = 0 whatever the target.
+    np.testing.assert_allclose(rec.torque[0, 0], -0.5 * qvel[0, 6:18], rtol=1e-9)
+
+
+def test_action_delay_of_20_ms_applies_the_previous_action():
+    sim = BatchSim(SimCfg(num_envs=1, action_delay_s=0.02))
+    start(sim, 1.0, REGULAR)
+    q_new = REGULAR.q + 0.3
+    rec1 = sim.step(q_new[None])
+    # During the first step the motors still track the old target: ctrl is still REGULAR.q.
+    np.testing.assert_allclose(sim.ctrl[0], REGULAR.q)
+    rec2 = sim.step(q_new[None])
+    np.testing.assert_allclose(sim.ctrl[0], np.clip(q_new, c.JOINT_LOWER_RAD, c.JOINT_UPPER_RAD))
+    assert np.abs(rec2.torque).max() > np.abs(rec1.torque).max()
+
+
+def test_half_step_delay_switches_target_mid_step():
+    sim = BatchSim(SimCfg(num_envs=1, action_delay_s=0.01))
+    np.testing.assert_array_equal(sim._ctrl_slot, [1, 1, 0, 0])
+    assert SUBSTEPS == 4
+
+
+def test_unstable_simulation_is_detected():
+    sim = BatchSim(SimCfg(num_envs=3))
+    start(sim, 0.5, REGULAR)
+    sim.qvel[1, 0] = np.nan
+    rec = sim.step(np.tile(REGULAR.q, (3, 1)))
+    assert rec.unstable.tolist() == [False, True, False]
+
+
+def test_restitution_randomization_sets_the_bounce():
+    """A ball thrown at the ground rebounds more the higher the drawn restitution.
+
+    MuJoCo's discrete soft contact adds about 0.15 of rebound at the 5 ms step:
+    measured e = 0.15 / 0.42 / 0.65 for drawn 0 / 0.3 / 0.6 (docs/simulation.md).
+    """
+    sim = BatchSim(SimCfg(num_envs=3, scene=SceneCfg(ball=True)))
+    for i, e in enumerate([0.0, 0.3, 0.6]):
+        apply_randomization(sim, np.array([i]), RandomizationCfg(restitution=(e, e)), np.random.default_rng(0))
+    start(sim, 2.0, REGULAR)  # robot high above, out of the way
+    a, v = sim.ball_qpos_adr, sim.ball_qvel_adr
+    sim.qpos[:, a : a + 3] = (1.0, 1.0, 0.1005)
+    sim.qvel[:, v + 2] = -2.0
+    sim.batch.forward()
+    peak_up = np.zeros(3)
+    for _ in range(10):
+        sim.step(np.tile(REGULAR.q, (3, 1)))
+        peak_up = np.maximum(peak_up, sim.qvel[:, v + 2])
+    e_measured = peak_up / 2.0
+    np.testing.assert_allclose(e_measured, [0.148, 0.42, 0.654], atol=0.02)
