@@ -18,6 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gyf.sim.arrays import vec_norm
+
 GRAVITY_W = np.array([0.0, 0.0, -9.81])
 
 
@@ -28,13 +30,13 @@ def kinematic_acc(framelinacc_w: np.ndarray) -> np.ndarray:
 
 def non_foot_contact_force(contact_w: np.ndarray, non_foot_body_ids: np.ndarray) -> np.ndarray:
     """Total contact force on the non-foot robot bodies: (n, S, nbody, 3) -> (n, S)."""
-    return np.linalg.norm(contact_w[:, :, non_foot_body_ids], axis=-1).sum(axis=-1)
+    return vec_norm(contact_w[:, :, non_foot_body_ids]).sum(axis=-1)
 
 
 def jerk_magnitude(acc: np.ndarray, prev_acc: np.ndarray, dt_s: float) -> np.ndarray:
     """|da/dt| per substep by backward differences: acc (n, S, 3), prev_acc (n, 3) -> (n, S)."""
     full = np.concatenate([prev_acc[:, None], acc], axis=1)
-    return np.linalg.norm(np.diff(full, axis=1), axis=-1) / dt_s
+    return vec_norm(np.diff(full, axis=1)) / dt_s
 
 
 @dataclass
@@ -66,7 +68,7 @@ class MetricAccumulator:
 
     def update(self, acc_w: np.ndarray, contact_n: np.ndarray, torque: np.ndarray) -> None:
         """acc_w (n, S, 3) kinematic acceleration, contact_n (n, S) non-foot force, torque (n, S, 12)."""
-        acc_mag = np.linalg.norm(acc_w, axis=-1)
+        acc_mag = vec_norm(acc_w)
         if self.prev_acc is None:
             jerk = jerk_magnitude(acc_w[:, 1:], acc_w[:, 0], self.dt_s)
         else:
@@ -77,7 +79,7 @@ class MetricAccumulator:
         np.maximum(self.peak_contact, contact_n.max(axis=1), out=self.peak_contact)
         s = slice(self.k * self.substeps, (self.k + 1) * self.substeps)
         self.contact_series[:, s] = contact_n
-        self.torque_series[:, s] = np.linalg.norm(torque, axis=-1)
+        self.torque_series[:, s] = vec_norm(torque)
         self.k += 1
 
     def result(self) -> RolloutMetrics:

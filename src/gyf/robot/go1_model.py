@@ -63,17 +63,20 @@ def _leg_xml(leg: str) -> str:
     return f"""
       <body name="{leg}_hip" pos="{_vec(hip_pos)}">
         <inertial pos="{_vec(hip_com)}" mass="{c.HIP_MASS}" diaginertia="{_vec(c.HIP_INERTIA)}"/>
+        <site name="{leg}_hip_com" pos="{_vec(hip_com)}"/>
         <joint name="{leg}_hip_joint" axis="1 0 0" range="{_vec(rng[0])}" armature="{arm[0]:.6g}"/>
         <geom name="{leg}_hip_geom" type="cylinder" size="{c.HIP_CYLINDER_RADIUS} {c.HIP_CYLINDER_HALF_LENGTH}"
               pos="0 {sy * 0.02:.4g} 0" zaxis="0 1 0" class="robot"
               contype="{TRUNK_BIT}" conaffinity="{WORLD_BIT | LEGS_BIT | BALL_BIT}"/>
         <body name="{leg}_thigh" pos="{_vec(thigh_pos)}">
           <inertial pos="{_vec(thigh_com)}" mass="{c.THIGH_MASS}" diaginertia="{_vec(c.THIGH_INERTIA)}"/>
+          <site name="{leg}_thigh_com" pos="{_vec(thigh_com)}"/>
           <joint name="{leg}_thigh_joint" axis="0 1 0" range="{_vec(rng[1])}" armature="{arm[1]:.6g}"/>
           <geom name="{leg}_thigh_geom" type="capsule" size="{c.THIGH_CAPSULE_RADIUS}"
                 fromto="0 0 -0.03 0 0 {-c.THIGH_LENGTH + 0.03:.4g}" class="robot" {leg_geom}/>
           <body name="{leg}_calf" pos="0 0 {-c.THIGH_LENGTH}">
             <inertial pos="{_vec(c.CALF_COM)}" mass="{c.CALF_MASS}" diaginertia="{_vec(c.CALF_INERTIA)}"/>
+            <site name="{leg}_calf_com" pos="{_vec(c.CALF_COM)}"/>
             <joint name="{leg}_calf_joint" axis="0 1 0" range="{_vec(rng[2])}" armature="{arm[2]:.6g}"/>
             <geom name="{leg}_calf_geom" type="capsule" size="{c.CALF_CAPSULE_RADIUS}"
                   fromto="0 0 -0.02 0 0 {-c.CALF_LENGTH + 0.03:.4g}" class="robot" {leg_geom}/>
@@ -96,6 +99,17 @@ def _actuators_xml() -> str:
             f' ctrlrange="{lo:.4g} {hi:.4g}" forcerange="{-tau} {tau}"/>'
         )
     return "\n".join(lines)
+
+
+# Bodies whose CoM acceleration is sensed, in sensordata order: trunk first, then each leg's
+# hip, thigh and calf (the safety rewards need every non-foot body's net force).
+SENSED_BODIES = ("trunk",) + tuple(f"{leg}_{part}" for leg in c.LEG_NAMES for part in ("hip", "thigh", "calf"))
+
+
+def _sensors_xml() -> str:
+    return "\n".join(
+        f'    <framelinacc name="{b}_linacc" objtype="site" objname="{b}_com"/>' for b in SENSED_BODIES
+    )
 
 
 def go1_xml(scene: SceneCfg = SceneCfg()) -> str:
@@ -149,7 +163,7 @@ def go1_xml(scene: SceneCfg = SceneCfg()) -> str:
 {_actuators_xml()}
   </actuator>
   <sensor>
-    <framelinacc name="base_linacc" objtype="site" objname="trunk_com"/>
+{_sensors_xml()}
   </sensor>
 </mujoco>
 """

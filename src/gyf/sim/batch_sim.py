@@ -22,7 +22,7 @@ import numpy as np
 from mujoco import batch as mjbatch
 
 from gyf.robot import go1_constants as c
-from gyf.robot.go1_model import BALL_PARK_POS, PHYSICS_DT_S, SceneCfg, build_model
+from gyf.robot.go1_model import BALL_PARK_POS, PHYSICS_DT_S, SENSED_BODIES, SceneCfg, build_model
 
 CONTROL_DT_S = 0.02  # [PAPER] 50 Hz controllers
 SUBSTEPS = round(CONTROL_DT_S / PHYSICS_DT_S)
@@ -44,13 +44,15 @@ class SimCfg:
 class StepRecord:
     """What one control step recorded, at physics rate (S = SUBSTEPS substeps).
 
-    base_acc_w: (n, S, 3) trunk CoM linear acceleration, world frame (m/s²).
+    base_acc_w: (n, S, 3) trunk CoM accelerometer reading (a - g), world frame (m/s²).
+    body_acc_w: (n, S, B, 3) the same for every non-foot body (SENSED_BODIES order, trunk first).
     contact_w:  (n, S, nbody, 3) net contact force on each body, world frame (N).
     torque:     (n, S, 12) joint torques (N·m).
     unstable:   (n,) True where the simulation went unstable during the step.
     """
 
     base_acc_w: np.ndarray
+    body_acc_w: np.ndarray
     contact_w: np.ndarray
     torque: np.ndarray
     unstable: np.ndarray
@@ -115,7 +117,8 @@ class BatchSim:
             self.ball_body_id = m.body("ball").id
         self.robot_qpos = slice(0, 19)
         self.robot_qvel = slice(0, 18)
-        self._sensor_acc = slice(0, 3)
+        self.sensed_body_ids = np.array([m.body(b).id for b in SENSED_BODIES])
+        self.sensed_body_mass = m.body_mass[self.sensed_body_ids].copy()  # nominal (B,)
         self._out: dict = {}
         self._apply_gains(np.arange(self.n), np.ones(self.n))
         self.reset_default(np.arange(self.n))
@@ -180,8 +183,10 @@ class BatchSim:
         bad_state |= np.abs(self.qvel[:, self.robot_qvel]).max(axis=1) > DIVERGED_QVEL
         unstable = (warn > self._warn_total) | bad_state
         self._warn_total = warn
+        body_acc = out["sensordata"].reshape(self.n, SUBSTEPS, len(SENSED_BODIES), 3).copy()
         return StepRecord(
-            base_acc_w=out["sensordata"][:, :, self._sensor_acc].copy(),
+            base_acc_w=body_acc[:, :, 0],
+            body_acc_w=body_acc,
             contact_w=out["cfrc_ext"][:, :, :, 3:6].copy(),
             torque=out["actuator_force"].copy(),
             unstable=unstable,

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gyf.controllers.base import PDCommand
+from gyf.sim.arrays import vec_norm
 from gyf.sim.batch_sim import CONTROL_DT_S, BatchSim, SimCfg, StepRecord
 from gyf.sim.randomization import RandomizationCfg, apply_randomization
 from gyf.tasks.modes import classify_modes
@@ -99,7 +100,7 @@ class FallEnv:
         rec = self.sim.step(cmd.q_target, cmd.kp_scale)
         was_active = self.active.copy()
         self.step_count += 1
-        self.foot_contact = np.linalg.norm(rec.contact_w[:, -1, self.sim.foot_body_ids], axis=-1) > FOOT_CONTACT_THRESHOLD_N
+        self.foot_contact = vec_norm(rec.contact_w[:, -1, self.sim.foot_body_ids]) > FOOT_CONTACT_THRESHOLD_N
         if self.sim.has_ball:
             self._update_ball(rec)
         unstable = rec.unstable
@@ -112,7 +113,7 @@ class FallEnv:
 
     def _update_ball(self, rec: StepRecord) -> None:
         """Hand over at first contact; take the ball away once it has left the robot (or missed)."""
-        in_contact = (np.linalg.norm(rec.contact_w[:, :, self.sim.ball_body_id], axis=-1) > 0).any(axis=1)
+        in_contact = (vec_norm(rec.contact_w[:, :, self.sim.ball_body_id]) > 0).any(axis=1)
         first = in_contact & ~self.ball_touched
         self.ball_touched |= in_contact
         if self.scenario.handover == "ball_contact":
