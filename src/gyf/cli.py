@@ -20,9 +20,7 @@ from typing import Any, Callable
 
 import tyro
 
-
-class UserError(Exception):
-    """A problem with the user's input, reported in one line."""
+from gyf.errors import UserError
 
 
 @dataclass(frozen=True)
@@ -30,7 +28,9 @@ class EvalCmd:
     """Run a controller on a scenario and write rollouts.csv, summary.json and series.npz."""
 
     controller: str = "damping"
-    """Controller name (damping, hold, hold-regular, hold-reversed)."""
+    """Controller name (damping, hold, hold-regular, hold-reversed, transition)."""
+    checkpoint: Path | None = None
+    """Policy file or training checkpoint for a learned controller (default: the shipped policy)."""
     scenario: str = "drop"
     """stage, ball, drop, or a training distribution (train_air, train_regular, train_reversed)."""
     rollouts: int = 100
@@ -74,11 +74,41 @@ class RenderCmd:
     """Render one rollout offscreen to an mp4."""
 
     controller: str = "damping"
+    checkpoint: Path | None = None
     scenario: str = "drop"
     seed: int = 0
     out: Path = Path("runs/rollout.mp4")
     width: int = 640
     height: int = 480
+
+
+@dataclass(frozen=True)
+class ExportCmd:
+    """Export a learned controller to ONNX (obs history -> joint targets) and check it against torch."""
+
+    controller: str = "transition"
+    out: Path = Path("transition.onnx")
+    checkpoint: Path | None = None
+    """Policy file or training checkpoint (default: the shipped policy)."""
+
+
+@dataclass(frozen=True)
+class ShipCmd:
+    """Copy a training checkpoint's actor into the package as the shipped policy."""
+
+    controller: str = "transition"
+    checkpoint: Path = Path("runs/train/transition/model_latest.pt")
+    command: str = ""
+    """The command line that produced the checkpoint, stored with the policy."""
+
+
+@dataclass(frozen=True)
+class CurvesCmd:
+    """Plot a training run's learning curve (progress.csv) to a PNG."""
+
+    progress: Path = Path("runs/train/transition/progress.csv")
+    out: Path = Path("docs/img/transition_learning_curve.png")
+    title: str = "transition controller"
 
 
 @dataclass(frozen=True)
@@ -135,7 +165,7 @@ def run_eval(cmd: EvalCmd) -> None:
         if getattr(cmd, name) <= 0:
             raise UserError(f"--{name} must be positive, got {getattr(cmd, name)}")
     _check_writable_dir(cmd.out)
-    result = run_rollouts(cmd.controller, cmd.scenario, cmd.rollouts, cmd.seed, _env_cfg(cmd))
+    result = run_rollouts(cmd.controller, cmd.scenario, cmd.rollouts, cmd.seed, _env_cfg(cmd), checkpoint=cmd.checkpoint)
     write_results(result, cmd.out)
     s = result.summary
     table = Table(title=f"{cmd.controller} on {cmd.scenario}: {cmd.rollouts} rollouts, seed {cmd.seed}")
@@ -187,6 +217,54 @@ def run_bench(cmd: BenchCmd) -> None:
     print(f"throughput ratio env/raw: {r.ratio:.2f}")
 
 
+TRAIN_TASKS = ("transition",)
+
+
+def run_train(cfg) -> None:
+    from gyf.training.trainer import train
+
+    if cfg.task.num_envs <= 0 or cfg.max_iterations <= 0 or cfg.num_steps_per_env <= 0:
+        raise UserError("--task.num-envs, --max-iterations and --num-steps-per-env must be positive")
+    _check_writable_dir(Path(cfg.log_dir))
+    try:
+        report = train(cfg)
+    except RuntimeError as e:
+        if "state_dict" in str(e) or "size mismatch" in str(e):
+            first = str(e).strip().splitlines()
+            raise UserError(f"checkpoint {str(cfg.resume)!r} does not match the task: {first[-1].strip()}") from None
+        raise
+    print(
+        f"{report.iterations} iterations, {report.env_steps:,} env steps, {report.wall_s / 60:.1f} min in all segments; "
+        f"this segment {report.segment_samples_per_s:,.0f} samples/s end to end, "
+        f"{100 * report.collect_fraction:.0f} % collection / {100 * (1 - report.collect_fraction):.0f} % update; "
+        f"checkpoint {report.checkpoint}"
+    )
+
+
+def _train_default(argv: list[str]):
+    """TrainCfg defaults, or the resumed checkpoint's config; returns (default, argv without --resume)."""
+    from gyf.training.config import TrainCfg
+
+    if "--resume" not in argv:
+        return TrainCfg(), argv
+    i = argv.index("--resume")
+    if i + 1 >= len(argv):
+        raise UserError("--resume needs a checkpoint path")
+    path = Path(argv[i + 1])
+    if not path.is_file():
+        raise UserError(f"checkpoint {str(path)!r} not found")
+    import torch
+
+    try:
+        saved = torch.load(path, weights_only=False, map_location="cpu")
+        saved_cfg = saved["train_cfg"]
+    except Exception as e:  # noqa: BLE001 - any unreadable file is the user's to fix
+        raise UserError(f"cannot read checkpoint {str(path)!r}: {e}") from None
+    saved_cfg = {k: v for k, v in saved_cfg.items() if k != "resume"}
+    base = _apply(TrainCfg(), saved_cfg, f"checkpoint {str(path)!r}", "")
+    return dataclasses.replace(base, resume=path), argv[:i] + argv[i + 2 :]
+
+
 def run_render(cmd: RenderCmd) -> None:
     from gyf.evaluation.video import render_rollout
 
@@ -196,8 +274,51 @@ def run_render(cmd: RenderCmd) -> None:
     if cmd.width <= 0 or cmd.height <= 0:
         raise UserError("--width and --height must be positive")
     _check_writable_dir(cmd.out.parent)
-    frames = render_rollout(cmd.controller, cmd.scenario, cmd.seed, cmd.out, cmd.width, cmd.height)
+    frames = render_rollout(cmd.controller, cmd.scenario, cmd.seed, cmd.out, cmd.width, cmd.height, checkpoint=cmd.checkpoint)
     print(f"wrote {cmd.out} ({frames} frames at 50 fps)")
+
+
+def _learned(name: str) -> None:
+    from gyf.controllers.registry import LEARNED
+
+    if name not in LEARNED:
+        raise UserError(f"{name!r} is not a learned controller (choose from {', '.join(LEARNED)})")
+
+
+def run_export(cmd: ExportCmd) -> None:
+    from gyf.controllers.policy import shipped_policy_path
+    from gyf.runtime.export import export_onnx
+
+    _learned(cmd.controller)
+    if cmd.out.suffix.lower() != ".onnx":
+        raise UserError(f"--out must end in .onnx, got {str(cmd.out)!r}")
+    _check_writable_dir(cmd.out.parent if str(cmd.out.parent) else Path("."))
+    r = export_onnx(cmd.checkpoint or shipped_policy_path(cmd.controller), cmd.out)
+    if r.max_abs_diff_rad > 1e-4:
+        raise UserError(f"ONNX output differs from torch by {r.max_abs_diff_rad:.2e} rad on {r.samples} samples")
+    print(f"wrote {r.path}; onnxruntime matches torch on {r.samples} observations (max |diff| {r.max_abs_diff_rad:.1e} rad)")
+
+
+def run_ship(cmd: ShipCmd) -> None:
+    import torch
+
+    from gyf.controllers.policy import load_actor, policy_file_from_checkpoint, shipped_policy_path
+
+    _learned(cmd.controller)
+    load_actor(cmd.checkpoint)  # validates existence and shapes
+    data = policy_file_from_checkpoint(torch.load(cmd.checkpoint, weights_only=False, map_location="cpu"), cmd.command)
+    out = shipped_policy_path(cmd.controller)
+    torch.save(data, out)
+    print(f"shipped {cmd.checkpoint} as {out} ({data['env_steps']:,} env steps, {data['wall_s'] / 3600:.2f} h)")
+
+
+def run_curves(cmd: CurvesCmd) -> None:
+    from gyf.training.curves import plot_curves
+
+    if not cmd.progress.is_file():
+        raise UserError(f"progress file {str(cmd.progress)!r} not found")
+    _check_writable_dir(cmd.out.parent)
+    print(f"wrote {plot_curves(cmd.progress, cmd.out, cmd.title)}")
 
 
 def run_model(cmd: ModelCmd) -> None:
@@ -213,12 +334,15 @@ COMMANDS: dict[str, tuple[type, Callable[[Any], None]]] = {
     "suite": (SuiteCmd, run_suite),
     "bench": (BenchCmd, run_bench),
     "render": (RenderCmd, run_render),
+    "export": (ExportCmd, run_export),
+    "ship": (ShipCmd, run_ship),
+    "curves": (CurvesCmd, run_curves),
     "model": (ModelCmd, run_model),
 }
 
 
-def load_config(cls: type, path: Path) -> Any:
-    """A ``cls`` instance with the defaults overridden by a TOML or JSON file."""
+def load_config(cls: type, path: Path, base: Any = None) -> Any:
+    """A ``cls`` instance with the defaults (or ``base``) overridden by a TOML or JSON file."""
     try:
         text = path.read_text()
     except OSError as e:
@@ -229,22 +353,34 @@ def load_config(cls: type, path: Path) -> Any:
         raise UserError(f"malformed config file {str(path)!r}: {e}") from None
     if not isinstance(data, dict):
         raise UserError(f"malformed config file {str(path)!r}: expected a table of keys")
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    unknown = sorted(set(data) - set(fields))
+    return _apply(cls() if base is None else base, data, f"config file {str(path)!r}", "")
+
+
+def _apply(base: Any, data: dict, where: str, prefix: str) -> Any:
+    """``base`` with the values of ``data`` (nested tables for nested configs), type-checked."""
+    fields = {f.name for f in dataclasses.fields(base)}
+    unknown = sorted(set(data) - fields)
     if unknown:
-        raise UserError(f"config file {str(path)!r}: unknown key(s) {', '.join(unknown)} (valid: {', '.join(fields)})")
-    base = cls()
+        raise UserError(
+            f"{where}: unknown key(s) {', '.join(prefix + k for k in unknown)} (valid: {', '.join(sorted(fields))})"
+        )
     values = {}
     for key, value in data.items():
         default = getattr(base, key)
-        if isinstance(default, Path):
+        if dataclasses.is_dataclass(default):
+            if not isinstance(value, dict):
+                raise UserError(f"{where}: key {prefix + key!r} must be a table")
+            values[key] = _apply(default, value, where, f"{prefix}{key}.")
+            continue
+        if isinstance(default, Path) or (default is None and isinstance(value, str)):
             value = Path(value) if isinstance(value, str) else value
-        if isinstance(default, bool) != isinstance(value, bool) or not isinstance(value, type(default)):
-            if not (isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool)):
-                raise UserError(
-                    f"config file {str(path)!r}: key {key!r} must be {type(default).__name__}, got {value!r}"
-                )
-            value = float(value)
+        elif isinstance(default, tuple) and isinstance(value, list):
+            value = tuple(value)
+        ok = default is None or (isinstance(default, bool) == isinstance(value, bool) and isinstance(value, type(default)))
+        if not ok and isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
+            value, ok = float(value), True
+        if not ok:
+            raise UserError(f"{where}: key {prefix + key!r} must be {type(default).__name__}, got {value!r}")
         values[key] = value
     return dataclasses.replace(base, **values)
 
@@ -260,13 +396,13 @@ def _tyro_error_line(text: str) -> str:
     return "invalid arguments"
 
 
-def _parse(name: str, cls: type, argv: list[str]) -> Any:
-    default = cls()
+def _parse(name: str, cls: type, argv: list[str], default: Any = None) -> Any:
+    default = cls() if default is None else default
     if "--config" in argv:
         i = argv.index("--config")
         if i + 1 >= len(argv):
             raise UserError("--config needs a file path")
-        default = load_config(cls, Path(argv[i + 1]))
+        default = load_config(cls, Path(argv[i + 1]), default)
         argv = argv[:i] + argv[i + 2 :]
     if "-h" in argv or "--help" in argv:
         return tyro.cli(cls, args=argv, default=default, prog=f"gyf {name}")
@@ -284,6 +420,7 @@ def _usage() -> str:
     lines = ["usage: gyf {" + ",".join(COMMANDS) + "} [--config FILE] [options]", ""]
     for name, (cls, _) in COMMANDS.items():
         lines.append(f"  {name:8s} {(cls.__doc__ or '').strip()}")
+    lines.append(f"  {'train':8s} PPO training of a task: gyf train {{{','.join(TRAIN_TASKS)}}} [--resume CKPT] [options]")
     lines.append("\nRun 'gyf COMMAND --help' for a command's options.")
     return "\n".join(lines)
 
@@ -295,8 +432,17 @@ def main(argv: list[str] | None = None) -> int:
         return 0 if argv else 2
     name, rest = argv[0], argv[1:]
     try:
-        if name not in COMMANDS:
+        if name not in COMMANDS and name != "train":
             raise UserError(f"unknown command {name!r} (choose from {', '.join(COMMANDS)})")
+        if name == "train":
+            if not rest or rest[0] not in TRAIN_TASKS:
+                got = rest[0] if rest else "nothing"
+                raise UserError(f"train needs a task ({', '.join(TRAIN_TASKS)}), got {got!r}")
+            from gyf.training.config import TrainCfg
+
+            default, argv_rest = _train_default(rest[1:])
+            run_train(_parse(f"train {rest[0]}", TrainCfg, argv_rest, default))
+            return 0
         cls, fn = COMMANDS[name]
         fn(_parse(name, cls, rest))
     except UserError as e:

@@ -2,21 +2,32 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Callable
 
 from gyf.controllers.base import Controller
 from gyf.controllers.builtin import DampingController, HoldController
+from gyf.controllers.policy import PolicyController, shipped_policy_path
 from gyf.tasks.modes import Mode
+from gyf.tasks.transition import action_to_joint_targets
 
-CONTROLLERS: dict[str, Callable[[int], Controller]] = {
+BUILTIN: dict[str, Callable[[int], Controller]] = {
     "damping": DampingController,
     "hold": lambda n: HoldController(n, Mode.STANDING),
     "hold-regular": lambda n: HoldController(n, Mode.REGULAR),
     "hold-reversed": lambda n: HoldController(n, Mode.REVERSED),
 }
+# Learned controllers: name -> how their normalized actions become joint targets.
+LEARNED = {"transition": action_to_joint_targets}
+CONTROLLERS = (*BUILTIN, *LEARNED)
 
 
-def make_controller(name: str, num_envs: int) -> Controller:
-    if name not in CONTROLLERS:
-        raise KeyError(f"unknown controller {name!r} (choose from {', '.join(CONTROLLERS)})")
-    return CONTROLLERS[name](num_envs)
+def make_controller(name: str, num_envs: int, checkpoint: Path | None = None) -> Controller:
+    """A controller by name; learned ones load ``checkpoint`` or the shipped policy."""
+    if name in BUILTIN:
+        if checkpoint is not None:
+            raise ValueError(f"controller {name!r} takes no checkpoint")
+        return BUILTIN[name](num_envs)
+    if name in LEARNED:
+        return PolicyController(name, num_envs, checkpoint or shipped_policy_path(name), LEARNED[name])
+    raise KeyError(f"unknown controller {name!r} (choose from {', '.join(CONTROLLERS)})")

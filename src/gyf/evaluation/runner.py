@@ -47,6 +47,7 @@ def run_rollouts(
     seed: int,
     env_cfg: EnvCfg = EnvCfg(),
     show_progress: bool = True,
+    checkpoint: Path | None = None,
 ) -> EvalResult:
     if rollouts <= 0:
         raise ValueError(f"rollouts must be positive, got {rollouts}")
@@ -54,7 +55,7 @@ def run_rollouts(
     batch = min(env_cfg.num_envs, rollouts)
     cfg = EnvCfg(batch, env_cfg.action_delay_s, env_cfg.nthread, env_cfg.noise, env_cfg.randomization)
     env = FallEnv(sc, cfg, seed)
-    ctrl = make_controller(controller, batch)
+    ctrl = make_controller(controller, batch, checkpoint)
     working = HoldController(batch)  # stand-in working policy until the handover
     steps = env.horizon_steps
     peaks = {k: np.full(rollouts, np.nan) for k in METRIC_KEYS}

@@ -17,12 +17,19 @@ from gyf.sim.batch_sim import CONTROL_DT_S
 
 
 def render_rollout(
-    controller: str, scenario: str, seed: int, out: Path, width: int = 640, height: int = 480, env_cfg: EnvCfg = EnvCfg()
+    controller: str,
+    scenario: str,
+    seed: int,
+    out: Path,
+    width: int = 640,
+    height: int = 480,
+    env_cfg: EnvCfg = EnvCfg(),
+    checkpoint: Path | None = None,
 ) -> int:
     """Render one rollout at the control rate (50 fps) to ``out`` (mp4); returns the frame count."""
     cfg = EnvCfg(1, env_cfg.action_delay_s, 1, env_cfg.noise, env_cfg.randomization)
     env = FallEnv(get_scenario(scenario), cfg, seed)
-    ctrl = make_controller(controller, 1)
+    ctrl = make_controller(controller, 1, checkpoint)
     working = HoldController(1)
     obs = env.reset()
     model = env.sim.batch.get_model(0)

@@ -116,7 +116,7 @@ def _base_states(model: mujoco.MjModel, k: int, q: np.ndarray, quat: np.ndarray)
     qpos = np.tile(model.qpos0, (k, 1))
     qpos[:, 3:7] = quat
     qpos[:, 7:19] = q
-    return InitialStates(qpos=qpos, qvel=np.zeros((k, model.nv)), q_target=np.array(q, copy=True))
+    return InitialStates(qpos=qpos, qvel=np.zeros((k, model.nv)), q_target=np.broadcast_to(q, (k, 12)).copy())
 
 
 def _rest_on(kin: Kinematics, st: InitialStates, ground_z: float, clearance: float) -> None:
@@ -161,7 +161,6 @@ def sample_stage(kin: Kinematics, rng: np.random.Generator, k: int) -> InitialSt
     tilt = rng.uniform(0.1, 0.3, size=k)
     quat = quat_mul(axis_angle_quat(np.array([0.0, 1.0, 0.0]), tilt), _yawed(STANDING, yaw))
     st = _base_states(kin.model, k, STANDING.q, quat)
-    st.q_target = np.tile(STANDING.q, (k, 1))
     _rest_on(kin, st, STAGE_HEIGHT_M, 0.001)
     omega_w = np.zeros((k, 3))
     omega_w[:, 1] = rng.uniform(0.5, 1.5, size=k)
@@ -179,7 +178,6 @@ def sample_stage(kin: Kinematics, rng: np.random.Generator, k: int) -> InitialSt
 def sample_ball(kin: Kinematics, rng: np.random.Generator, k: int) -> InitialStates:
     """Standing on the hind feet; a 10 kg ball at 1-5 m/s from a random horizontal direction."""
     st = _base_states(kin.model, k, STANDING.q, _yawed(STANDING, rng.uniform(-np.pi, np.pi, size=k)))
-    st.q_target = np.tile(STANDING.q, (k, 1))
     _rest_on(kin, st, 0.0, 0.001)
     _launch_ball(kin, st, rng, rng.uniform(1.0, 5.0, size=k), _horizontal_dirs(rng, k))
     return st
@@ -188,7 +186,6 @@ def sample_ball(kin: Kinematics, rng: np.random.Generator, k: int) -> InitialSta
 def sample_drop(kin: Kinematics, rng: np.random.Generator, k: int) -> InitialStates:
     """Uniformly random orientation, regular joint pose, at rest, lowest point 0.1 m up."""
     st = _base_states(kin.model, k, REGULAR.q, uniform_quat(rng, k))
-    st.q_target = np.tile(REGULAR.q, (k, 1))
     _rest_on(kin, st, 0.0, DROP_CLEARANCE_M)
     return st
 
@@ -234,6 +231,32 @@ def sample_train_reversed(kin, rng, k):
     return _near_mode(kin, rng, k, REVERSED, ball=True)
 
 
+def _mixture(kin, rng, k, ball: bool) -> InitialStates:
+    """Half in the air, a quarter near each flat mode (paper, "Training setup")."""
+    kind = rng.choice(3, size=k, p=[0.5, 0.25, 0.25])
+    parts = [
+        (kind == 0, lambda m: sample_train_air(kin, rng, m)),
+        (kind == 1, lambda m: _near_mode(kin, rng, m, REGULAR, ball=ball)),
+        (kind == 2, lambda m: _near_mode(kin, rng, m, REVERSED, ball=ball)),
+    ]
+    out = _base_states(kin.model, k, REGULAR.q, np.tile(REGULAR.quat_wxyz, (k, 1)))
+    for mask, draw in parts:
+        if mask.any():
+            st = draw(int(mask.sum()))
+            out.qpos[mask], out.qvel[mask], out.q_target[mask] = st.qpos, st.qvel, st.q_target
+    return out
+
+
+def sample_train(kin, rng, k):
+    """The transition controller's training mix: half in the air, a quarter near each flat mode with ball strikes."""
+    return _mixture(kin, rng, k, ball=True)
+
+
+def sample_train_noball(kin, rng, k):
+    """The ablation's training mix: the same starts, no ball strikes near the modes."""
+    return _mixture(kin, rng, k, ball=False)
+
+
 @dataclass(frozen=True)
 class Scenario:
     name: str
@@ -257,6 +280,8 @@ SCENARIOS: dict[str, Scenario] = {
         Scenario("train_air", sample_train_air, _BALL),
         Scenario("train_regular", sample_train_regular, _BALL),
         Scenario("train_reversed", sample_train_reversed, _BALL),
+        Scenario("train", sample_train, _BALL),
+        Scenario("train_noball", sample_train_noball, _BALL),
     )
 }
 EVAL_SCENARIOS = ("stage", "ball", "drop")

@@ -1,0 +1,110 @@
+"""Learned policies behind the Controller interface.
+
+A policy file holds the actor of an rsl-rl checkpoint (observation normalizer +
+MLP), its architecture and the config and command that trained it. Shipped
+policies live in ``gyf/policies/<name>.pt``.
+"""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from gyf.controllers.base import PDCommand
+from gyf.errors import PolicyLoadError
+from gyf.tasks.observations import OBS_HISTORY_DIM
+
+NUM_ACTIONS = 12
+NORMALIZER_EPS = 1e-2  # rsl-rl EmpiricalNormalization: (x - mean) / (std + eps)
+
+
+class ActorNet(nn.Module):
+    """obs (n, 138) -> normalized action u (n, 12): normalizer then an ELU MLP."""
+
+    def __init__(self, obs_dim: int, hidden_dims: list[int], num_actions: int = NUM_ACTIONS):
+        super().__init__()
+        self.register_buffer("obs_mean", torch.zeros(1, obs_dim))
+        self.register_buffer("obs_std", torch.ones(1, obs_dim))
+        layers: list[nn.Module] = []
+        dims = [obs_dim, *hidden_dims]
+        for a, b in zip(dims[:-1], dims[1:]):
+            layers += [nn.Linear(a, b), nn.ELU()]
+        layers.append(nn.Linear(dims[-1], num_actions))
+        self.mlp = nn.Sequential(*layers)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.mlp((obs - self.obs_mean) / (self.obs_std + NORMALIZER_EPS))
+
+
+def policy_file_from_checkpoint(checkpoint: dict, command: str) -> dict:
+    """The shippable part of an rsl-rl training checkpoint (actor only, ~1 MB)."""
+    sd = checkpoint["actor_state_dict"]
+    n_linear = sum(1 for k in sd if k.startswith("mlp.") and k.endswith(".weight"))
+    hidden = [int(sd[f"mlp.{2 * i}.weight"].shape[0]) for i in range(n_linear - 1)]
+    actor = {k: v for k, v in sd.items() if k.startswith("mlp.")}
+    actor["obs_mean"] = sd["obs_normalizer._mean"] if "obs_normalizer._mean" in sd else torch.zeros(1, checkpoint["obs_dim"])
+    actor["obs_std"] = sd["obs_normalizer._std"] if "obs_normalizer._std" in sd else torch.ones(1, checkpoint["obs_dim"])
+    return {
+        "actor": actor,
+        "obs_dim": int(checkpoint["obs_dim"]),
+        "num_actions": NUM_ACTIONS,
+        "hidden_dims": hidden,
+        "train_cfg": checkpoint["train_cfg"],
+        "iterations": checkpoint["iter"],
+        "env_steps": checkpoint["env_steps"],
+        "wall_s": checkpoint["wall_s"],
+        "command": command,
+    }
+
+
+def shipped_policy_path(name: str) -> Path:
+    return Path(str(resources.files("gyf") / "policies" / f"{name}.pt"))
+
+
+def load_actor(path: Path) -> tuple[ActorNet, dict]:
+    """Load a policy file or a training checkpoint; checks it fits the 138 -> 12 task."""
+    if not path.is_file():
+        raise PolicyLoadError(f"policy file {str(path)!r} not found")
+    try:
+        data = torch.load(path, weights_only=False, map_location="cpu")
+    except Exception as e:  # noqa: BLE001 - any unreadable file is reported the same way
+        raise PolicyLoadError(f"cannot read policy file {str(path)!r}: {e}") from None
+    if isinstance(data, dict) and "actor_state_dict" in data:
+        data = policy_file_from_checkpoint(data, command="(training checkpoint)")
+    if not isinstance(data, dict) or "actor" not in data:
+        raise PolicyLoadError(f"{str(path)!r} is not a gyf policy or rsl-rl checkpoint")
+    if data["obs_dim"] != OBS_HISTORY_DIM or data["num_actions"] != NUM_ACTIONS:
+        raise PolicyLoadError(
+            f"policy {str(path)!r} does not match the task: it maps {data['obs_dim']} -> {data['num_actions']}, "
+            f"the task needs {OBS_HISTORY_DIM} -> {NUM_ACTIONS}"
+        )
+    net = ActorNet(data["obs_dim"], data["hidden_dims"], data["num_actions"])
+    try:
+        net.load_state_dict(data["actor"], strict=True)
+    except RuntimeError as e:
+        raise PolicyLoadError(f"policy {str(path)!r} does not match its network: {str(e).splitlines()[0]}") from None
+    net.eval()
+    return net, data
+
+
+class PolicyController:
+    """A trained actor driving PD targets; deterministic (the Gaussian's mean)."""
+
+    def __init__(self, name: str, num_envs: int, path: Path, to_joint_targets):
+        self.name = name
+        self.n = num_envs
+        self.net, self.info = load_actor(path)
+        self.to_joint_targets = to_joint_targets
+        self._ones = np.ones(num_envs)
+
+    def reset(self, ids: np.ndarray) -> None:
+        pass
+
+    def act(self, obs_history: np.ndarray) -> PDCommand:
+        with torch.inference_mode():
+            u = self.net(torch.from_numpy(obs_history.astype(np.float32))).numpy()
+        return PDCommand(q_target=self.to_joint_targets(u.astype(np.float64)), kp_scale=self._ones)

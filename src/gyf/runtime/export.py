@@ -1,0 +1,68 @@
+"""ONNX export of a learned controller: observation history (n, 138) -> joint targets (n, 12) in rad.
+
+The exported graph includes the observation normalizer and the mapping of the
+normalized action onto the joint ranges, so a deployment needs nothing but the
+138-value observation history. ``export_onnx`` checks onnxruntime against torch.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from gyf.controllers.policy import load_actor
+from gyf.tasks.observations import OBS_HISTORY_DIM
+from gyf.tasks.transition import JOINT_HALF_RANGE_RAD, JOINT_MID_RAD
+
+
+class JointTargetPolicy(nn.Module):
+    """ActorNet followed by q* = mid + half_range * clip(u, -1, 1)."""
+
+    def __init__(self, actor: nn.Module):
+        super().__init__()
+        self.actor = actor
+        self.register_buffer("mid", torch.tensor(JOINT_MID_RAD, dtype=torch.float32))
+        self.register_buffer("half_range", torch.tensor(JOINT_HALF_RANGE_RAD, dtype=torch.float32))
+
+    def forward(self, obs_history: torch.Tensor) -> torch.Tensor:
+        return self.mid + self.half_range * torch.clamp(self.actor(obs_history), -1.0, 1.0)
+
+
+@dataclass(frozen=True)
+class ExportReport:
+    path: Path
+    max_abs_diff_rad: float
+    samples: int
+
+
+def export_onnx(policy_path: Path, out: Path, samples: int = 256, seed: int = 0) -> ExportReport:
+    import onnxruntime as ort
+
+    actor, _ = load_actor(policy_path)
+    model = JointTargetPolicy(actor).eval()
+    dummy = torch.zeros(1, OBS_HISTORY_DIM)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    torch.onnx.export(
+        model,
+        (dummy,),
+        str(out),
+        input_names=["obs_history"],
+        output_names=["joint_targets_rad"],
+        dynamic_shapes=({0: torch.export.Dim("batch", min=1)},),
+        opset_version=18,
+        dynamo=True,
+    )
+    # Sample observations around the normalizer's statistics: the inputs the policy sees.
+    rng = np.random.default_rng(seed)
+    mean = actor.obs_mean.numpy()
+    std = actor.obs_std.numpy()
+    obs = (mean + std * rng.normal(size=(samples, OBS_HISTORY_DIM))).astype(np.float32)
+    with torch.inference_mode():
+        expected = model(torch.from_numpy(obs)).numpy()
+    session = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])
+    got = session.run(["joint_targets_rad"], {"obs_history": obs})[0]
+    return ExportReport(out, float(np.abs(got - expected).max()), samples)

@@ -1,0 +1,115 @@
+"""Reward terms: one plain function each, ``(ctx: RewardContext) -> (n,)``.
+
+A task lists the terms it uses with a weight (``RewardScales``); a weight of 0
+turns a term off. Every term returns a non-negative quantity in physical units,
+so weights are negative for penalties, and the logs show the raw quantity next
+to its weighted contribution.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gyf.evaluation.metrics import kinematic_acc
+from gyf.sim.arrays import vec_norm
+
+
+@dataclass
+class RewardContext:
+    """Everything the terms read, for one control step of n environments.
+
+    q (n, 12), height_m (n,), gravity_b (n, 3): state after the step.
+    target_q (n, 12), target_height_m (n,), target_gravity_b (n, 3): the target mode's nominal state.
+    contact_w (n, S, nbody, 3): contact force on every body at each substep.
+    body_acc_w (n, S, B, 3): accelerometer readings (a - g) of the B sensed (non-foot) bodies.
+    body_mass_kg (n, B), prev_net_force_z (n, B): masses and last substep's vertical net force.
+    torque (n, S, 12), action (n, 12), last_action (n, 12): joint torques and targets (rad).
+    """
+
+    q: np.ndarray
+    height_m: np.ndarray
+    gravity_b: np.ndarray
+    target_q: np.ndarray
+    target_height_m: np.ndarray
+    target_gravity_b: np.ndarray
+    contact_w: np.ndarray
+    non_foot_body_ids: np.ndarray
+    body_acc_w: np.ndarray
+    body_mass_kg: np.ndarray
+    prev_net_force_z: np.ndarray
+    torque: np.ndarray
+    action: np.ndarray
+    last_action: np.ndarray
+    physics_dt_s: float
+
+    def net_force_z(self) -> np.ndarray:
+        """Vertical net force m a_z of each sensed body at each substep, (n, S, B)."""
+        return self.body_mass_kg[:, None, :] * kinematic_acc(self.body_acc_w)[..., 2]
+
+
+# --- transition: distance to the target stable mode's nominal state ------------------
+
+
+def transition_joint_distance(ctx: RewardContext) -> np.ndarray:
+    """||q - q_m|| (rad)."""
+    return vec_norm(ctx.q - ctx.target_q)
+
+
+def transition_height_distance(ctx: RewardContext) -> np.ndarray:
+    """|h - h_m| (m)."""
+    return np.abs(ctx.height_m - ctx.target_height_m)
+
+
+def transition_gravity_distance(ctx: RewardContext) -> np.ndarray:
+    """||g - g_m|| of the projected gravity."""
+    return vec_norm(ctx.gravity_b - ctx.target_gravity_b)
+
+
+# --- safety: vertical impacts on the rigid bodies except the feet ---------------------
+
+
+def safety_contact_force_z(ctx: RewardContext) -> np.ndarray:
+    """Mean over substeps of sum_b |F_contact,z| on the non-foot bodies (N)."""
+    return np.abs(ctx.contact_w[:, :, ctx.non_foot_body_ids, 2]).sum(axis=-1).mean(axis=1)
+
+
+def safety_net_force_z(ctx: RewardContext) -> np.ndarray:
+    """Mean over substeps of sum_b |m_b a_b,z| on the non-foot bodies (N)."""
+    return np.abs(ctx.net_force_z()).sum(axis=-1).mean(axis=1)
+
+
+def safety_yank_z(ctx: RewardContext) -> np.ndarray:
+    """Mean over substeps of sum_b |d(m_b a_b,z)/dt|, the vertical yank (N/s)."""
+    f = ctx.net_force_z()
+    full = np.concatenate([ctx.prev_net_force_z[:, None], f], axis=1)
+    return (np.abs(np.diff(full, axis=1)) / ctx.physics_dt_s).sum(axis=-1).mean(axis=1)
+
+
+# --- smooth: effort and action rate --------------------------------------------------
+
+
+def smooth_torque(ctx: RewardContext) -> np.ndarray:
+    """Mean over substeps of sum_j tau_j^2 (N²m²)."""
+    return (ctx.torque**2).sum(axis=-1).mean(axis=1)
+
+
+def smooth_action_rate(ctx: RewardContext) -> np.ndarray:
+    """sum_j (a_k - a_{k-1})^2 of the joint targets (rad²)."""
+    return ((ctx.action - ctx.last_action) ** 2).sum(axis=-1)
+
+
+TERMS = {
+    f.__name__: f
+    for f in (
+        transition_joint_distance,
+        transition_height_distance,
+        transition_gravity_distance,
+        safety_contact_force_z,
+        safety_net_force_z,
+        safety_yank_z,
+        smooth_torque,
+        smooth_action_rate,
+    )
+}

@@ -1,0 +1,78 @@
+"""Typed training configuration, turned into the dicts rsl-rl's PPO expects."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from gyf.tasks.transition import TransitionTaskCfg
+
+
+@dataclass(frozen=True)
+class PPOCfg:
+    """rsl-rl PPO settings (see docs/training.md for why these values)."""
+
+    num_learning_epochs: int = 4
+    num_mini_batches: int = 4
+    clip_param: float = 0.2
+    gamma: float = 0.97
+    lam: float = 0.95
+    value_loss_coef: float = 1.0
+    entropy_coef: float = 0.005
+    learning_rate: float = 1.0e-3
+    max_grad_norm: float = 1.0
+    schedule: str = "adaptive"
+    desired_kl: float = 0.01
+    use_mixed_precision: bool = True
+    """bf16 autocast in the update: runs on the CPU's AMX/AVX-512 units, ~4x faster than fp32 here."""
+
+
+@dataclass(frozen=True)
+class PolicyCfg:
+    hidden_dims: tuple[int, ...] = (512, 256, 128)
+    activation: str = "elu"
+    init_std: float = 0.3
+    obs_normalization: bool = True
+
+
+@dataclass(frozen=True)
+class TrainCfg:
+    """``gyf train TASK``: PPO on one of gyf's tasks."""
+
+    task: TransitionTaskCfg = field(default_factory=TransitionTaskCfg)
+    ppo: PPOCfg = field(default_factory=PPOCfg)
+    policy: PolicyCfg = field(default_factory=PolicyCfg)
+    num_steps_per_env: int = 24
+    max_iterations: int = 1000
+    """Total PPO iterations; a resumed run continues until it reaches this."""
+    seed: int = 0
+    torch_threads: int = 2
+    checkpoint_every_min: float = 5.0
+    log_dir: Path = Path("runs/train/transition")
+    resume: Path | None = None
+    """Checkpoint to continue from (its config is the default for every other flag)."""
+
+
+def rsl_rl_cfg(cfg: TrainCfg) -> dict:
+    """The train_cfg dict of rsl-rl 5.x (PPO.construct_algorithm)."""
+    p = cfg.policy
+    return {
+        "algorithm": {"class_name": "PPO", **asdict(cfg.ppo)},
+        "actor": {
+            "class_name": "MLPModel",
+            "hidden_dims": list(p.hidden_dims),
+            "activation": p.activation,
+            "obs_normalization": p.obs_normalization,
+            "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": p.init_std},
+        },
+        "critic": {
+            "class_name": "MLPModel",
+            "hidden_dims": list(p.hidden_dims),
+            "activation": p.activation,
+            "obs_normalization": p.obs_normalization,
+        },
+        # Asymmetric actor-critic: the critic also sees the privileged state.
+        "obs_groups": {"actor": ["policy"], "critic": ["policy", "privileged"]},
+        "num_steps_per_env": cfg.num_steps_per_env,
+        "multi_gpu": None,
+    }

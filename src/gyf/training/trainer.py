@@ -1,0 +1,180 @@
+"""The PPO training loop: rsl-rl's PPO on a gyf task, with checkpoints, resume and timings.
+
+The loop is rsl-rl's ``OnPolicyRunner.learn`` written out (collect ``num_steps_per_env``
+steps, compute returns, update), plus what the runner lacks here: a progress bar,
+time-based checkpoints, per-term TensorBoard scalars, a CSV of the learning curve,
+and the split of wall-clock between collection and update.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import dataclasses
+import io
+import json
+import time
+from collections import defaultdict
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rsl_rl.algorithms import PPO
+from torch.utils.tensorboard import SummaryWriter
+
+from gyf.tasks.transition import TransitionTask
+from gyf.training.config import TrainCfg, rsl_rl_cfg
+from gyf.training.vec_env import GyfVecEnv
+
+CHECKPOINT_LATEST = "model_latest.pt"
+
+
+@dataclass
+class TrainReport:
+    iterations: int
+    env_steps: int  # across all resumed segments
+    wall_s: float  # across all resumed segments
+    segment_samples_per_s: float
+    collect_fraction: float
+    checkpoint: Path
+
+
+def cfg_to_dict(cfg: TrainCfg) -> dict:
+    return json.loads(json.dumps(dataclasses.asdict(cfg), default=str))
+
+
+def build(cfg: TrainCfg, seed_offset: int = 0) -> tuple[GyfVecEnv, PPO]:
+    torch.set_num_threads(cfg.torch_threads)
+    torch.manual_seed(cfg.seed + seed_offset)
+    task = TransitionTask(cfg.task, seed=cfg.seed + seed_offset)
+    env = GyfVecEnv(task, cfg_to_dict(cfg))
+    with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints both networks
+        alg = PPO.construct_algorithm(env.get_observations(), env, rsl_rl_cfg(cfg), "cpu")
+    return env, alg
+
+
+def save_checkpoint(path: Path, alg: PPO, cfg: TrainCfg, iteration: int, env_steps: int, wall_s: float) -> None:
+    state = alg.save()
+    state.update(
+        iter=iteration,
+        env_steps=env_steps,
+        wall_s=wall_s,
+        train_cfg=cfg_to_dict(cfg),
+        obs_dim=alg.actor.obs_dim,
+        num_actions=12,
+    )
+    tmp = path.with_suffix(".tmp")
+    torch.save(state, tmp)
+    tmp.replace(path)  # never leave a half-written checkpoint behind
+
+
+def train(cfg: TrainCfg, show_progress: bool = True) -> TrainReport:
+    log_dir = Path(cfg.log_dir)
+    log_dir.mkdir(parents=True, exist_ok=True)
+    start_it, env_steps, wall_before = 0, 0, 0.0
+    loaded = None
+    if cfg.resume is not None:
+        loaded = torch.load(cfg.resume, weights_only=False, map_location="cpu")
+        start_it, env_steps, wall_before = loaded["iter"], loaded["env_steps"], loaded["wall_s"]
+    # A resumed segment draws a new stream of starts, still fixed by (seed, iteration).
+    env, alg = build(cfg, seed_offset=start_it)
+    if loaded is not None:
+        alg.load(loaded, None, strict=True)
+    (log_dir / "config.json").write_text(json.dumps(cfg_to_dict(cfg), indent=2) + "\n")
+    writer = SummaryWriter(log_dir=str(log_dir), flush_secs=30)
+    curve = open(log_dir / "progress.csv", "a", newline="")
+    curve_writer = csv.writer(curve)
+    if curve.tell() == 0:
+        curve_writer.writerow(
+            ["iteration", "env_steps", "wall_s", "samples_per_s", "collect_s", "update_s", "mean_step_reward",
+             "stable_mode_fraction", "reversed_mode_fraction", "peak_contact_force_n", "peak_base_jerk_m_s3",
+             "peak_base_net_force_n", "learning_rate", "action_std"]
+        )
+    batch = cfg.num_steps_per_env * env.num_envs
+    collect_total = update_total = 0.0
+    seg_start = time.perf_counter()
+    last_ckpt = seg_start
+    obs = env.get_observations()
+    alg.train_mode()
+    it = start_it
+    with Progress(
+        TextColumn("[bold]train[/] it"),
+        MofNCompleteColumn(),
+        BarColumn(),
+        TextColumn("{task.fields[status]}"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        disable=not show_progress,
+    ) as progress:
+        bar = progress.add_task("train", total=cfg.max_iterations, completed=start_it, status="")
+        while it < cfg.max_iterations:
+            t0 = time.perf_counter()
+            logs: dict[str, list[float]] = defaultdict(list)
+            rewards = []
+            with torch.inference_mode():
+                for _ in range(cfg.num_steps_per_env):
+                    actions = alg.act(obs)
+                    obs, reward, done, extras = env.step(actions)
+                    alg.process_env_step(obs, reward, done, extras)
+                    rewards.append(float(reward.mean()))
+                    for k, v in extras["log"].items():
+                        logs[k].append(v)
+                t1 = time.perf_counter()
+                alg.compute_returns(obs)
+            losses = alg.update()
+            t2 = time.perf_counter()
+            it += 1
+            env_steps += batch
+            collect_total += t1 - t0
+            update_total += t2 - t1
+            wall = wall_before + (t2 - seg_start)
+            means = {k: float(np.mean(v)) for k, v in logs.items()}
+            step_reward = float(np.mean(rewards))
+            std = float(alg.get_policy().output_std.detach().mean())
+            for k, v in means.items():
+                writer.add_scalar(k, v, it)
+            for k, v in losses.items():
+                writer.add_scalar(f"Loss/{k}", v, it)
+            writer.add_scalar("Loss/learning_rate", alg.learning_rate, it)
+            writer.add_scalar("Policy/action_std", std, it)
+            writer.add_scalar("Train/mean_step_reward", step_reward, it)
+            writer.add_scalar("Perf/samples_per_s", batch / (t2 - t0), it)
+            writer.add_scalar("Perf/collect_s", t1 - t0, it)
+            writer.add_scalar("Perf/update_s", t2 - t1, it)
+            curve_writer.writerow(
+                [it, env_steps, f"{wall:.1f}", f"{batch / (t2 - t0):.0f}", f"{t1 - t0:.3f}", f"{t2 - t1:.3f}",
+                 f"{step_reward:.5f}"]
+                + [f"{means.get('Episode/' + k, float('nan')):.4f}" for k in
+                   ("stable_mode_fraction", "reversed_mode_fraction", "peak_contact_force_n",
+                    "peak_base_jerk_m_s3", "peak_base_net_force_n")]
+                + [f"{alg.learning_rate:.2e}", f"{std:.3f}"]
+            )
+            curve.flush()
+            stable = means.get("Episode/stable_mode_fraction", float("nan"))
+            progress.update(
+                bar,
+                completed=it,
+                status=f"{batch / (t2 - t0):,.0f} samples/s  reward {step_reward:+.3f}  stable {stable:.2f}  "
+                f"lr {alg.learning_rate:.1e}",
+            )
+            now = time.perf_counter()
+            if now - last_ckpt >= 60.0 * cfg.checkpoint_every_min or it == cfg.max_iterations:
+                save_checkpoint(log_dir / CHECKPOINT_LATEST, alg, cfg, it, env_steps, wall)
+                last_ckpt = now
+    writer.close()
+    curve.close()
+    seg = time.perf_counter() - seg_start
+    done_its = it - start_it
+    report = TrainReport(
+        iterations=it,
+        env_steps=env_steps,
+        wall_s=wall_before + seg,
+        segment_samples_per_s=done_its * batch / seg if seg > 0 else 0.0,
+        collect_fraction=collect_total / max(collect_total + update_total, 1e-9),
+        checkpoint=log_dir / CHECKPOINT_LATEST,
+    )
+    if done_its == 0:
+        save_checkpoint(log_dir / CHECKPOINT_LATEST, alg, cfg, it, env_steps, wall_before)
+    return report

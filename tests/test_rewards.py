@@ -1,0 +1,92 @@
+"""Reward terms on hand-built states with known answers."""
+
+import numpy as np
+import pytest
+
+from gyf.tasks.rewards import (
+    RewardContext,
+    safety_contact_force_z,
+    safety_net_force_z,
+    safety_yank_z,
+    smooth_action_rate,
+    smooth_torque,
+    transition_gravity_distance,
+    transition_height_distance,
+    transition_joint_distance,
+)
+from gyf.tasks.modes import REGULAR, REVERSED
+
+DT = 0.005
+
+
+def ctx(**kw):
+    n, S, nbody, B = 1, 2, 4, 2
+    base = dict(
+        q=REGULAR.q[None].copy(),
+        height_m=np.array([REGULAR.height_m]),
+        gravity_b=REGULAR.gravity_b[None].copy(),
+        target_q=REGULAR.q[None].copy(),
+        target_height_m=np.array([REGULAR.height_m]),
+        target_gravity_b=REGULAR.gravity_b[None].copy(),
+        contact_w=np.zeros((n, S, nbody, 3)),
+        non_foot_body_ids=np.array([1, 2]),
+        body_acc_w=np.tile([0.0, 0.0, 9.81], (n, S, B, 1)),  # at rest: accelerometers read +g
+        body_mass_kg=np.array([[5.0, 1.0]]),
+        prev_net_force_z=np.zeros((n, B)),
+        torque=np.zeros((n, S, 12)),
+        action=np.zeros((n, 12)),
+        last_action=np.zeros((n, 12)),
+        physics_dt_s=DT,
+    )
+    base.update(kw)
+    return RewardContext(**base)
+
+
+def test_robot_at_its_nominal_state_has_zero_transition_distance():
+    c = ctx()
+    assert transition_joint_distance(c)[0] == 0.0
+    assert transition_height_distance(c)[0] == 0.0
+    assert transition_gravity_distance(c)[0] == 0.0
+
+
+def test_upside_down_robot_is_distance_2_from_regular_gravity():
+    c = ctx(gravity_b=REVERSED.gravity_b[None].copy(), height_m=np.array([0.1]))
+    assert transition_gravity_distance(c)[0] == pytest.approx(2.0)
+    assert transition_height_distance(c)[0] == pytest.approx(0.18)
+    q = REGULAR.q.copy()
+    q[:3] += [0.3, 0.0, 0.4]
+    assert transition_joint_distance(ctx(q=q[None]))[0] == pytest.approx(0.5)
+
+
+def test_body_pressing_on_ground_gives_its_vertical_contact_force():
+    contact = np.zeros((1, 2, 4, 3))
+    contact[0, :, 1] = [30.0, 0.0, 120.0]  # trunk pressed down with 120 N vertical (+ friction)
+    contact[0, 0, 2] = [0.0, 0.0, -40.0]  # a thigh, first substep only
+    contact[0, :, 3] = [0.0, 0.0, 500.0]  # a foot: not counted
+    c = ctx(contact_w=contact)
+    assert safety_contact_force_z(c)[0] == pytest.approx((160.0 + 120.0) / 2)
+
+
+def test_net_force_is_zero_at_rest_and_weight_in_free_fall():
+    assert safety_net_force_z(ctx())[0] == pytest.approx(0.0, abs=1e-9)
+    free_fall = ctx(body_acc_w=np.zeros((1, 2, 2, 3)))  # accelerometers read 0
+    assert safety_net_force_z(free_fall)[0] == pytest.approx(6.0 * 9.81)
+
+
+def test_yank_is_the_change_of_vertical_net_force_over_dt():
+    # Body 0 (5 kg) goes from rest (net 0) to a 2 g deceleration over one substep, then holds.
+    acc = np.tile([0.0, 0.0, 9.81], (1, 2, 2, 1))
+    acc[0, :, 0, 2] = 9.81 + 2 * 9.81
+    c = ctx(body_acc_w=acc)
+    expected_first = 5.0 * 2 * 9.81 / DT
+    assert safety_yank_z(c)[0] == pytest.approx(expected_first / 2)  # mean over 2 substeps, second is 0
+
+
+def test_smooth_terms():
+    torque = np.zeros((1, 2, 12))
+    torque[0, 0, 0] = 3.0
+    torque[0, 1, 1] = 4.0
+    assert smooth_torque(ctx(torque=torque))[0] == pytest.approx((9.0 + 16.0) / 2)
+    a = np.zeros((1, 12))
+    a[0, 5] = 0.5
+    assert smooth_action_rate(ctx(action=a))[0] == pytest.approx(0.25)

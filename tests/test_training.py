@@ -1,0 +1,123 @@
+"""The PPO stack end to end on a handful of environments."""
+
+import json
+import subprocess
+import sys
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+
+from gyf.controllers.policy import load_actor
+from gyf.errors import PolicyLoadError
+from gyf.runtime.export import export_onnx
+from gyf.tasks.modes import REGULAR, REVERSED
+from gyf.tasks.transition import JOINT_HALF_RANGE_RAD, JOINT_MID_RAD, TransitionTask, TransitionTaskCfg, action_to_joint_targets
+from gyf.training.config import TrainCfg
+from gyf.training.trainer import train
+
+TINY = TrainCfg(task=TransitionTaskCfg(num_envs=8, episode_s=0.2), num_steps_per_env=6, max_iterations=2)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    log_dir = tmp_path_factory.mktemp("train")
+    report = train(replace(TINY, log_dir=log_dir), show_progress=False)
+    return log_dir, report
+
+
+def test_training_writes_a_loadable_checkpoint_and_curve(trained):
+    log_dir, report = trained
+    assert report.iterations == 2 and report.env_steps == 2 * 6 * 8
+    actor, info = load_actor(report.checkpoint)
+    out = actor(torch.zeros(3, 138))
+    assert out.shape == (3, 12) and torch.isfinite(out).all()
+    rows = (log_dir / "progress.csv").read_text().strip().splitlines()
+    assert len(rows) == 3  # header + 2 iterations
+    assert json.loads((log_dir / "config.json").read_text())["task"]["num_envs"] == 8
+
+
+def test_resume_continues_from_the_saved_iteration(trained, tmp_path):
+    log_dir, report = trained
+    resumed = train(replace(TINY, log_dir=tmp_path, resume=report.checkpoint, max_iterations=3), show_progress=False)
+    assert resumed.iterations == 3
+    assert resumed.env_steps == 3 * 6 * 8
+    assert resumed.wall_s > report.wall_s
+    state = torch.load(resumed.checkpoint, weights_only=False)
+    assert state["iter"] == 3
+
+
+def test_onnx_export_matches_torch(trained, tmp_path):
+    _, report = trained
+    r = export_onnx(report.checkpoint, tmp_path / "p.onnx", samples=64)
+    assert r.max_abs_diff_rad < 1e-5
+
+
+def test_action_mapping_spans_the_joint_ranges():
+    lo = action_to_joint_targets(-np.ones((1, 12)))[0]
+    hi = action_to_joint_targets(np.full((1, 12), 5.0))[0]
+    np.testing.assert_allclose(lo, JOINT_MID_RAD - JOINT_HALF_RANGE_RAD)
+    np.testing.assert_allclose(hi[1], 4.501)
+
+
+def test_target_mode_follows_which_way_up_the_trunk_is():
+    task = TransitionTask(TransitionTaskCfg(num_envs=2), seed=0)
+    task.reset()
+    task.env.sim.qpos[0, 3:7] = REGULAR.quat_wxyz
+    task.env.sim.qpos[1, 3:7] = REVERSED.quat_wxyz
+    assert task.target_mode_index().tolist() == [0, 1]
+    step = task.step(np.zeros((2, 12)))
+    assert step.obs.shape == (2, 138) and step.privileged.shape == (2, 16)
+    assert np.isfinite(step.reward).all() and (step.reward < 0).all()
+    assert any(k.startswith("Reward/safety") for k in step.log)
+
+
+def test_mismatched_and_missing_checkpoints_are_rejected(trained, tmp_path):
+    _, report = trained
+    state = torch.load(report.checkpoint, weights_only=False)
+    state["obs_dim"] = 100
+    bad = tmp_path / "bad.pt"
+    torch.save(state, bad)
+    with pytest.raises(PolicyLoadError, match="does not match the task"):
+        load_actor(bad)
+    with pytest.raises(PolicyLoadError, match="not found"):
+        load_actor(tmp_path / "nope.pt")
+
+
+def run_cli(*args):
+    p = subprocess.run([sys.executable, "-m", "gyf.cli", *args], capture_output=True, text=True, timeout=300)
+    return p.returncode, p.stderr.strip().splitlines()
+
+
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["train", "transition", "--resume", "/nonexistent/model.pt"], "checkpoint '/nonexistent/model.pt' not found"),
+        (["train", "transition", "--task.bogus-key", "1"], "Unrecognized options"),
+        (["train", "juggling"], "train needs a task"),
+        (["eval", "--controller", "transition", "--checkpoint", "/nonexistent.pt"], "not found"),
+        (["export", "--controller", "damping"], "not a learned controller"),
+    ],
+)
+def test_training_bad_inputs(args, needle):
+    code, lines = run_cli(*args)
+    assert code == 2 and len(lines) == 1 and needle in lines[0], lines
+
+
+def test_unknown_config_key_in_train_config_file(tmp_path):
+    cfg = tmp_path / "t.toml"
+    cfg.write_text("[task]\nnum_envs = 8\nbogus = 1\n")
+    code, lines = run_cli("train", "transition", "--config", str(cfg))
+    assert code == 2 and "unknown key(s) task.bogus" in lines[0]
+
+
+def test_eval_with_a_trained_checkpoint(trained, tmp_path):
+    _, report = trained
+    code, lines = run_cli(
+        "eval", "--controller", "transition", "--checkpoint", str(report.checkpoint), "--scenario", "drop",
+        "--rollouts", "2", "--envs", "2", "--out", str(tmp_path),
+    )
+    assert code == 0, lines
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["controller"] == "transition" and summary["rollouts"] == 2
