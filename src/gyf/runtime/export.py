@@ -10,6 +10,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+import logging
+import warnings
+
 import numpy as np
 import torch
 from torch import nn
@@ -46,16 +49,21 @@ def export_onnx(policy_path: Path, out: Path, samples: int = 256, seed: int = 0)
     model = JointTargetPolicy(actor).eval()
     dummy = torch.zeros(1, OBS_HISTORY_DIM)
     out.parent.mkdir(parents=True, exist_ok=True)
-    torch.onnx.export(
-        model,
-        (dummy,),
-        str(out),
-        input_names=["obs_history"],
-        output_names=["joint_targets_rad"],
-        dynamic_shapes=({0: torch.export.Dim("batch", min=1)},),
-        opset_version=18,
-        dynamo=True,
-    )
+    # torch.export's exporter warns about its own internals (pytree API, torchvision ops).
+    logging.getLogger("torch.onnx").setLevel(logging.ERROR)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)
+        torch.onnx.export(
+            model,
+            (dummy,),
+            str(out),
+            input_names=["obs_history"],
+            output_names=["joint_targets_rad"],
+            dynamic_shapes=({0: torch.export.Dim("batch", min=1)},),
+            opset_version=18,
+            dynamo=True,
+            verbose=False,
+        )
     # Sample observations around the normalizer's statistics: the inputs the policy sees.
     rng = np.random.default_rng(seed)
     mean = actor.obs_mean.numpy()
