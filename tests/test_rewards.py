@@ -10,11 +10,12 @@ from gyf.tasks.rewards import (
     safety_yank_z,
     smooth_action_rate,
     smooth_torque,
+    stable_mode_bonus,
     transition_gravity_distance,
     transition_height_distance,
     transition_joint_distance,
 )
-from gyf.tasks.modes import REGULAR, REVERSED
+from gyf.tasks.modes import REGULAR, REVERSED, Mode
 
 DT = 0.005
 
@@ -36,6 +37,7 @@ def ctx(**kw):
         torque=np.zeros((n, S, 12)),
         action=np.zeros((n, 12)),
         last_action=np.zeros((n, 12)),
+        mode=np.array([Mode.REGULAR]),
         physics_dt_s=DT,
     )
     base.update(kw)
@@ -90,3 +92,9 @@ def test_smooth_terms():
     a = np.zeros((1, 12))
     a[0, 5] = 0.5
     assert smooth_action_rate(ctx(action=a))[0] == pytest.approx(0.25)
+
+
+def test_stable_mode_bonus_counts_only_flat_modes():
+    modes = np.array([Mode.REGULAR, Mode.REVERSED, Mode.STANDING, Mode.NONE])
+    c = ctx(mode=modes)
+    np.testing.assert_array_equal(stable_mode_bonus(c), [1.0, 1.0, 0.0, 0.0])

@@ -14,6 +14,7 @@ import numpy as np
 
 from gyf.evaluation.metrics import kinematic_acc
 from gyf.sim.arrays import vec_norm
+from gyf.tasks.modes import Mode
 
 
 @dataclass
@@ -26,6 +27,7 @@ class RewardContext:
     body_acc_w (n, S, B, 3): accelerometer readings (a - g) of the B sensed (non-foot) bodies.
     body_mass_kg (n, B), prev_net_force_z (n, B): masses and last substep's vertical net force.
     torque (n, S, 12), action (n, 12), last_action (n, 12): joint torques and targets (rad).
+    mode (n,): the classifier's stable mode after the step (values of ``Mode``).
     """
 
     q: np.ndarray
@@ -42,6 +44,7 @@ class RewardContext:
     torque: np.ndarray
     action: np.ndarray
     last_action: np.ndarray
+    mode: np.ndarray
     physics_dt_s: float
 
     def net_force_z(self) -> np.ndarray:
@@ -100,6 +103,14 @@ def smooth_action_rate(ctx: RewardContext) -> np.ndarray:
     return ((ctx.action - ctx.last_action) ** 2).sum(axis=-1)
 
 
+# --- task success -----------------------------------------------------------------
+
+
+def stable_mode_bonus(ctx: RewardContext) -> np.ndarray:
+    """1 where the robot is settled in the regular or the reversed mode (the evaluation's classifier)."""
+    return np.isin(ctx.mode, (Mode.REGULAR, Mode.REVERSED)).astype(float)
+
+
 TERMS = {
     f.__name__: f
     for f in (
@@ -111,5 +122,6 @@ TERMS = {
         safety_yank_z,
         smooth_torque,
         smooth_action_rate,
+        stable_mode_bonus,
     )
 }

@@ -46,8 +46,11 @@ class TransitionRewardScales:
     safety_contact_force_z: float = -6.0e-3
     safety_net_force_z: float = -3.0e-3
     safety_yank_z: float = -3.0e-5
-    smooth_torque: float = -5.0e-4
-    smooth_action_rate: float = -0.1
+    # Light smoothness costs: heavier ones made the policy shrink its exploration noise
+    # (the noise itself pays them) before it had found the stable modes.
+    smooth_torque: float = -2.0e-4
+    smooth_action_rate: float = -0.02
+    stable_mode_bonus: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -155,7 +158,8 @@ class TransitionTask:
         out = env.step(PDCommand(q_target, self._ones))
         rec = out.record
 
-        mode = self.target_mode_index()
+        target = self.target_mode_index()
+        stable_mode = env.modes()
         body_mass = sim.body_mass[:, sim.sensed_body_ids]
         acc = rec.body_acc_w
         net_z = body_mass[:, None, :] * kinematic_acc(acc)[..., 2]
@@ -164,9 +168,9 @@ class TransitionTask:
             q=sim.qpos[:, 7:19],
             height_m=sim.qpos[:, 2],
             gravity_b=projected_gravity(sim.qpos[:, 3:7]),
-            target_q=self._nominal_q[mode],
-            target_height_m=self._nominal_h[mode],
-            target_gravity_b=self._nominal_g[mode],
+            target_q=self._nominal_q[target],
+            target_height_m=self._nominal_h[target],
+            target_gravity_b=self._nominal_g[target],
             contact_w=rec.contact_w,
             non_foot_body_ids=sim.non_foot_body_ids,
             body_acc_w=acc,
@@ -175,6 +179,7 @@ class TransitionTask:
             torque=rec.torque,
             action=sim.last_action,
             last_action=last_action,
+            mode=stable_mode,
             physics_dt_s=PHYSICS_DT_S,
         )
         reward = np.zeros(self.n)
@@ -206,7 +211,7 @@ class TransitionTask:
         done = time_out | out.unstable
         if time_out.any():
             ids = np.flatnonzero(time_out)
-            modes = env.modes()[ids]
+            modes = stable_mode[ids]
             log["Episode/stable_mode_fraction"] = float(np.isin(modes, (Mode.REGULAR, Mode.REVERSED)).mean())
             log["Episode/reversed_mode_fraction"] = float((modes == Mode.REVERSED).mean())
             log["Episode/peak_contact_force_n"] = float(self._peak_contact[ids].mean())

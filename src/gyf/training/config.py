@@ -18,7 +18,7 @@ class PPOCfg:
     gamma: float = 0.97
     lam: float = 0.95
     value_loss_coef: float = 1.0
-    entropy_coef: float = 0.005
+    entropy_coef: float = 0.01
     learning_rate: float = 1.0e-3
     max_grad_norm: float = 1.0
     schedule: str = "adaptive"

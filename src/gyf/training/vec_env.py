@@ -52,7 +52,7 @@ class GyfVecEnv(VecEnv):
         return self._obs
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
-        out = self.task.step(actions.detach().cpu().numpy().astype(np.float64))
+        out = self.task.step(actions.detach().to(torch.float64).cpu().numpy())
         self._obs = self._pack(out.obs, out.privileged)
         self.episode_length_buf += 1
         self.episode_length_buf[torch.from_numpy(out.done)] = 0
