@@ -13,7 +13,8 @@ from gyf.controllers.policy import load_actor
 from gyf.errors import PolicyLoadError
 from gyf.runtime.export import export_onnx
 from gyf.tasks.modes import REGULAR, REVERSED
-from gyf.tasks.transition import JOINT_HALF_RANGE_RAD, JOINT_MID_RAD, TransitionTask, TransitionTaskCfg, action_to_joint_targets
+from gyf.robot import go1_constants as c
+from gyf.tasks.transition import TransitionTask, TransitionTaskCfg, action_to_joint_targets
 from gyf.training.config import TrainCfg
 from gyf.training.trainer import train
 
@@ -54,11 +55,13 @@ def test_onnx_export_matches_torch(trained, tmp_path):
     assert r.max_abs_diff_rad < 1e-5
 
 
-def test_action_mapping_spans_the_joint_ranges():
-    lo = action_to_joint_targets(-np.ones((1, 12)))[0]
-    hi = action_to_joint_targets(np.full((1, 12), 5.0))[0]
-    np.testing.assert_allclose(lo, JOINT_MID_RAD - JOINT_HALF_RANGE_RAD)
-    np.testing.assert_allclose(hi[1], 4.501)
+def test_zero_action_holds_the_regular_pose_and_large_ones_reach_the_limits():
+    np.testing.assert_allclose(action_to_joint_targets(np.zeros((1, 12)))[0], REGULAR.q)
+    np.testing.assert_allclose(action_to_joint_targets(np.full((1, 12), -5.0))[0], c.JOINT_LOWER_RAD)
+    np.testing.assert_allclose(action_to_joint_targets(np.full((1, 12), 5.0))[0], c.JOINT_UPPER_RAD)
+    # The reversed pose is within reach: thigh pi + 1.0 from 0.8 is u = 3.34 / 2.59 ~ 1.29.
+    u = (REVERSED.q - REGULAR.q) / ((c.JOINT_UPPER_RAD - c.JOINT_LOWER_RAD) / 2)
+    np.testing.assert_allclose(action_to_joint_targets(u[None])[0], REVERSED.q)
 
 
 def test_target_mode_follows_which_way_up_the_trunk_is():

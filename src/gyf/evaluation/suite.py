@@ -15,6 +15,9 @@ PAPER_TABLE_I = {
     ("drop", "damping"): ((1172.53, 1003.96), (3717.58, 1118.49), (358.98, 102.05)),
 }
 _KEYS = ("peak_contact_force_n", "peak_base_jerk_m_s3", "peak_base_net_force_n")
+# Our controller whose paper row is compared: on `drop` the paper's GYF runs its transition
+# controller from the first step (the planner selects it at once), so ours is compared with it.
+PAPER_ROW = {"damping": "damping", "standing": "standing", "gyf": "gyf", "transition": "gyf"}
 
 
 def _cell(stat: dict) -> str:
@@ -30,7 +33,7 @@ def suite_table(summaries: list[dict]) -> str:
     for s in summaries:
         f = s["final_mode_fraction"]
         modes = " / ".join(f"{100 * f[k]:.0f}%" for k in ("regular", "reversed", "standing", "none"))
-        paper = PAPER_TABLE_I.get((s["scenario"], s["controller"]))
+        paper = PAPER_TABLE_I.get((s["scenario"], PAPER_ROW.get(s["controller"], "")))
         paper_txt = " / ".join(f"{m:.0f} ± {sd:.0f}" for m, sd in paper) if paper else "-"
         lines.append(
             f"| {s['scenario']} | {s['controller']} | {s['rollouts']} | "

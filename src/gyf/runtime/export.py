@@ -1,7 +1,7 @@
 """ONNX export of a learned controller: observation history (n, 138) -> joint targets (n, 12) in rad.
 
 The exported graph includes the observation normalizer and the mapping of the
-normalized action onto the joint ranges, so a deployment needs nothing but the
+action onto joint targets, so a deployment needs nothing but the
 138-value observation history. ``export_onnx`` checks onnxruntime against torch.
 """
 
@@ -19,20 +19,24 @@ from torch import nn
 
 from gyf.controllers.policy import load_actor
 from gyf.tasks.observations import OBS_HISTORY_DIM
-from gyf.tasks.transition import JOINT_HALF_RANGE_RAD, JOINT_MID_RAD
+from gyf.robot import go1_constants as c
+from gyf.tasks.transition import ACTION_DEFAULT_RAD, ACTION_SCALE_RAD
 
 
 class JointTargetPolicy(nn.Module):
-    """ActorNet followed by q* = mid + half_range * clip(u, -1, 1)."""
+    """ActorNet followed by q* = clip(q_reg + scale * u, joint range)."""
 
     def __init__(self, actor: nn.Module):
         super().__init__()
         self.actor = actor
-        self.register_buffer("mid", torch.tensor(JOINT_MID_RAD, dtype=torch.float32))
-        self.register_buffer("half_range", torch.tensor(JOINT_HALF_RANGE_RAD, dtype=torch.float32))
+        self.register_buffer("default", torch.tensor(ACTION_DEFAULT_RAD, dtype=torch.float32))
+        self.register_buffer("scale", torch.tensor(ACTION_SCALE_RAD, dtype=torch.float32))
+        self.register_buffer("lower", torch.tensor(c.JOINT_LOWER_RAD, dtype=torch.float32))
+        self.register_buffer("upper", torch.tensor(c.JOINT_UPPER_RAD, dtype=torch.float32))
 
     def forward(self, obs_history: torch.Tensor) -> torch.Tensor:
-        return self.mid + self.half_range * torch.clamp(self.actor(obs_history), -1.0, 1.0)
+        q = self.default + self.scale * self.actor(obs_history)
+        return torch.minimum(torch.maximum(q, self.lower), self.upper)
 
 
 @dataclass(frozen=True)

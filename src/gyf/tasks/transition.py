@@ -24,16 +24,16 @@ from gyf.tasks.observations import OBS_HISTORY_DIM, projected_gravity
 from gyf.tasks.rewards import TERMS, RewardContext
 from gyf.tasks.scenarios import get_scenario
 
-# Actions u in [-1, 1] map linearly onto each joint's full range (the reversed pose needs
-# thigh angles near pi + 1, far from any single default pose).
-JOINT_MID_RAD = (c.JOINT_LOWER_RAD + c.JOINT_UPPER_RAD) / 2
-JOINT_HALF_RANGE_RAD = (c.JOINT_UPPER_RAD - c.JOINT_LOWER_RAD) / 2
+# Actions u are offsets from the regular pose in units of half each joint's range, so u = 0
+# holds the regular mode and |u| ~ 1.3 reaches the reversed pose (thighs near pi + 1).
+ACTION_DEFAULT_RAD = REGULAR.q.copy()
+ACTION_SCALE_RAD = (c.JOINT_UPPER_RAD - c.JOINT_LOWER_RAD) / 2
 PRIVILEGED_DIM = 16
 
 
 def action_to_joint_targets(u: np.ndarray) -> np.ndarray:
-    """Normalized policy output u (n, 12) -> joint targets (rad), clipped to the joint ranges."""
-    return JOINT_MID_RAD + JOINT_HALF_RANGE_RAD * np.clip(u, -1.0, 1.0)
+    """Policy output u (n, 12) -> joint targets q_reg + scale * u (rad), clipped to the joint ranges."""
+    return np.clip(ACTION_DEFAULT_RAD + ACTION_SCALE_RAD * u, c.JOINT_LOWER_RAD, c.JOINT_UPPER_RAD)
 
 
 @dataclass(frozen=True)

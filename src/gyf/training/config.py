@@ -31,7 +31,7 @@ class PPOCfg:
 class PolicyCfg:
     hidden_dims: tuple[int, ...] = (512, 256, 128)
     activation: str = "elu"
-    init_std: float = 0.3
+    init_std: float = 0.2
     obs_normalization: bool = True
 
 
