@@ -214,6 +214,7 @@ def run_bench(cmd: BenchCmd) -> None:
     print(f"envs {cmd.envs}, threads {cmd.threads}, best of {cmd.repeats}")
     print(f"raw MuJoCo:  {r.raw_substeps_per_s:,.0f} physics substeps/s")
     print(f"environment: {r.env_substeps_per_s:,.0f} physics substeps/s")
+    print(f"(alternative: thread pool over MjData, raw physics + recording: {r.threadpool_substeps_per_s:,.0f} substeps/s)")
     print(f"throughput ratio env/raw: {r.ratio:.2f}")
 
 

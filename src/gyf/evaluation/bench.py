@@ -10,8 +10,10 @@ ball and mode bookkeeping). Throughput counts physics substeps.
 from __future__ import annotations
 
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 from mujoco import batch as mjbatch
 
@@ -26,16 +28,49 @@ from gyf.tasks.scenarios import Kinematics, get_scenario
 class BenchResult:
     raw_substeps_per_s: float
     env_substeps_per_s: float
+    threadpool_substeps_per_s: float  # the alternative design: a Python thread pool over MjData
 
     @property
     def ratio(self) -> float:
         return self.env_substeps_per_s / self.raw_substeps_per_s
 
 
-def raw_throughput(num_envs: int, steps: int, seed: int, nthread: int) -> float:
+def _drop_starts(num_envs: int, seed: int):
     sc = get_scenario("drop")
     kin = Kinematics(sc.scene)
-    st = sc.sample(kin, np.random.default_rng(seed), num_envs)
+    return kin, sc.sample(kin, np.random.default_rng(seed), num_envs)
+
+
+def threadpool_throughput(num_envs: int, steps: int, seed: int, nthread: int) -> float:
+    """One MjData per environment, mj_step (which releases the GIL) on a thread pool, recording
+    the same per-substep quantities as the batch: what the batch replaces."""
+    kin, st = _drop_starts(num_envs, seed)
+    m = kin.model
+    datas = [mujoco.MjData(m) for _ in range(num_envs)]
+    for d, qpos, qvel in zip(datas, st.qpos, st.qvel):
+        d.qpos[:], d.qvel[:], d.ctrl[:] = qpos, qvel, REGULAR.q
+        mujoco.mj_forward(m, d)
+    sensors = np.zeros((num_envs, SUBSTEPS, m.nsensordata))
+    contact = np.zeros((num_envs, SUBSTEPS, m.nbody, 6))
+    torque = np.zeros((num_envs, SUBSTEPS, m.nu))
+
+    def work(ids: range) -> None:
+        for i in ids:
+            d = datas[i]
+            for j in range(SUBSTEPS):
+                mujoco.mj_step(m, d)
+                sensors[i, j], contact[i, j], torque[i, j] = d.sensordata, d.cfrc_ext, d.actuator_force
+
+    chunks = [range(k, num_envs, nthread) for k in range(nthread)]
+    with ThreadPoolExecutor(nthread) as pool:
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            list(pool.map(work, chunks))
+        return num_envs * steps * SUBSTEPS / (time.perf_counter() - t0)
+
+
+def raw_throughput(num_envs: int, steps: int, seed: int, nthread: int) -> float:
+    kin, st = _drop_starts(num_envs, seed)
     b = mjbatch.Batch(kin.model, num_envs, nthread=nthread)
     b.bind("qpos")[:] = st.qpos
     b.bind("qvel")[:] = st.qvel
@@ -56,8 +91,9 @@ def env_throughput(num_envs: int, seed: int, nthread: int) -> float:
 def bench(num_envs: int = 64, seed: int = 0, nthread: int = 2, repeats: int = 3) -> BenchResult:
     """Best of ``repeats`` for each side, interleaved so both see the same machine load."""
     steps = int(round(get_scenario("drop").horizon_s / 0.02))
-    raw, env = [], []
+    raw, env, pool = [], [], []
     for _ in range(repeats):
         raw.append(raw_throughput(num_envs, steps, seed, nthread))
         env.append(env_throughput(num_envs, seed, nthread))
-    return BenchResult(max(raw), max(env))
+        pool.append(threadpool_throughput(num_envs, steps, seed, nthread))
+    return BenchResult(max(raw), max(env), max(pool))
