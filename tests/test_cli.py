@@ -26,6 +26,12 @@ def run_cli(*args):
         (["eval", "--no-such-flag"], "Unrecognized options"),
         (["render", "--out", "clip.gif"], "--out must end in .mp4"),
         (["fly"], "unknown command 'fly'"),
+        (["eval", "--action-delay-s", "0.013"], "multiple of the 5 ms physics step"),
+        (["eval", "--action-delay-s", "-0.02"], "multiple of the 5 ms physics step"),
+        (["eval", "--controller", "damping", "--checkpoint", "x.pt"], "takes no --checkpoint"),
+        (["train", "transition", "--task.scenario", "moon"], "unknown scenario 'moon'"),
+        (["train", "transition", "--resume=/no/such.pt"], "checkpoint '/no/such.pt' not found"),
+        (["curves", "--progress", "/no/progress.csv"], "not found"),
     ],
 )
 def test_bad_input_gives_one_line_error(args, needle):

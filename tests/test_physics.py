@@ -73,7 +73,7 @@ def test_torque_is_clamped_at_the_motor_limits():
 
 
 def test_damping_mode_torque_is_minus_kd_times_velocity():
-    sim = BatchSim(SimCfg(num_envs=1, action_delay_s=0.0))
+    sim = BatchSim(SimCfg(num_envs=1, action_delay_s=0.0))  # no delay: the switch acts at once
     qvel = np.zeros((1, sim.model.nv))
     qvel[0, 6:18] = np.linspace(-2, 2, 12)
     start(sim, 1.0, REGULAR, qvel)
@@ -128,3 +128,16 @@ def test_restitution_randomization_sets_the_bounce():
         peak_up = np.maximum(peak_up, sim.qvel[:, v + 2])
     e_measured = peak_up / 2.0
     np.testing.assert_allclose(e_measured, [0.148, 0.42, 0.654], atol=0.02)
+
+
+def test_damping_switch_waits_for_the_action_delay():
+    sim = BatchSim(SimCfg(num_envs=1, action_delay_s=0.02))
+    start(sim, 1.0, REGULAR)
+    target = REGULAR.q + 0.2
+    first = sim.step(target[None], kp_scale=np.zeros(1))
+    # Still the previous step's PD (Kp 20) towards the previous target (REGULAR.q).
+    assert np.abs(first.torque[0, 0]).max() == pytest.approx(0.0, abs=1e-9)  # at rest on target
+    sim.qvel[0, 6:18] = 1.0
+    sim.batch.forward()
+    second = sim.step(target[None], kp_scale=np.zeros(1))
+    np.testing.assert_allclose(second.torque[0, 0], -0.5 * np.ones(12), rtol=1e-6)

@@ -134,6 +134,12 @@ def _env_cfg(cmd: EvalCmd):
     )
 
 
+def _check_delay(delay_s: float) -> None:
+    steps = delay_s / 0.005
+    if delay_s < 0 or abs(steps - round(steps)) > 1e-9:
+        raise UserError(f"action delay must be a non-negative multiple of the 5 ms physics step, got {delay_s} s")
+
+
 def _check_names(controller: str, scenario: str) -> None:
     from gyf.controllers.registry import CONTROLLERS
     from gyf.tasks.scenarios import SCENARIOS
@@ -142,6 +148,13 @@ def _check_names(controller: str, scenario: str) -> None:
         raise UserError(f"unknown controller {controller!r} (choose from {', '.join(CONTROLLERS)})")
     if scenario not in SCENARIOS:
         raise UserError(f"unknown scenario {scenario!r} (choose from {', '.join(SCENARIOS)})")
+
+
+def _check_checkpoint(controller: str, checkpoint: Path | None) -> None:
+    from gyf.controllers.registry import LEARNED
+
+    if checkpoint is not None and controller not in LEARNED:
+        raise UserError(f"controller {controller!r} is not learned and takes no --checkpoint")
 
 
 def _check_writable_dir(path: Path) -> None:
@@ -161,6 +174,8 @@ def run_eval(cmd: EvalCmd) -> None:
     from gyf.evaluation.runner import METRIC_KEYS, run_rollouts, write_results
 
     _check_names(cmd.controller, cmd.scenario)
+    _check_checkpoint(cmd.controller, cmd.checkpoint)
+    _check_delay(cmd.action_delay_s)
     for name in ("rollouts", "envs", "threads"):
         if getattr(cmd, name) <= 0:
             raise UserError(f"--{name} must be positive, got {getattr(cmd, name)}")
@@ -224,8 +239,15 @@ TRAIN_TASKS = ("transition",)
 def run_train(cfg) -> None:
     from gyf.training.trainer import train
 
+    from gyf.tasks.scenarios import SCENARIOS
+
     if cfg.task.num_envs <= 0 or cfg.max_iterations <= 0 or cfg.num_steps_per_env <= 0:
         raise UserError("--task.num-envs, --max-iterations and --num-steps-per-env must be positive")
+    if cfg.task.scenario not in SCENARIOS:
+        raise UserError(f"unknown scenario {cfg.task.scenario!r} (choose from {', '.join(SCENARIOS)})")
+    _check_delay(cfg.task.action_delay_s)
+    if cfg.resume is not None and not Path(cfg.resume).is_file():
+        raise UserError(f"checkpoint {str(cfg.resume)!r} not found")
     _check_writable_dir(Path(cfg.log_dir))
     try:
         report = train(cfg)
@@ -270,6 +292,7 @@ def run_render(cmd: RenderCmd) -> None:
     from gyf.evaluation.video import render_rollout
 
     _check_names(cmd.controller, cmd.scenario)
+    _check_checkpoint(cmd.controller, cmd.checkpoint)
     if cmd.out.suffix.lower() != ".mp4":
         raise UserError(f"--out must end in .mp4, got {str(cmd.out)!r}")
     if cmd.width <= 0 or cmd.height <= 0:
@@ -319,7 +342,11 @@ def run_curves(cmd: CurvesCmd) -> None:
     if not cmd.progress.is_file():
         raise UserError(f"progress file {str(cmd.progress)!r} not found")
     _check_writable_dir(cmd.out.parent)
-    print(f"wrote {plot_curves(cmd.progress, cmd.out, cmd.title)}")
+    try:
+        out = plot_curves(cmd.progress, cmd.out, cmd.title)
+    except (ValueError, KeyError) as e:
+        raise UserError(f"malformed progress file {str(cmd.progress)!r}: {e}") from None
+    print(f"wrote {out}")
 
 
 def run_model(cmd: ModelCmd) -> None:
@@ -426,8 +453,19 @@ def _usage() -> str:
     return "\n".join(lines)
 
 
+def _split_equals(argv: list[str]) -> list[str]:
+    """'--resume=X' -> '--resume', 'X' for the flags read before tyro parses."""
+    out = []
+    for a in argv:
+        if a.startswith(("--resume=", "--config=")):
+            out.extend(a.split("=", 1))
+        else:
+            out.append(a)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
+    argv = _split_equals(list(sys.argv[1:] if argv is None else argv))
     if not argv or argv[0] in ("-h", "--help"):
         print(_usage())
         return 0 if argv else 2

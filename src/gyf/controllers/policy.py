@@ -46,8 +46,11 @@ def policy_file_from_checkpoint(checkpoint: dict, command: str) -> dict:
     n_linear = sum(1 for k in sd if k.startswith("mlp.") and k.endswith(".weight"))
     hidden = [int(sd[f"mlp.{2 * i}.weight"].shape[0]) for i in range(n_linear - 1)]
     actor = {k: v for k, v in sd.items() if k.startswith("mlp.")}
-    actor["obs_mean"] = sd["obs_normalizer._mean"] if "obs_normalizer._mean" in sd else torch.zeros(1, checkpoint["obs_dim"])
-    actor["obs_std"] = sd["obs_normalizer._std"] if "obs_normalizer._std" in sd else torch.ones(1, checkpoint["obs_dim"])
+    obs_dim = checkpoint["obs_dim"]
+    if "obs_normalizer._mean" in sd:
+        actor["obs_mean"], actor["obs_std"] = sd["obs_normalizer._mean"], sd["obs_normalizer._std"]
+    else:  # trained without a normalizer: (x - 0) / ((1 - eps) + eps) is the identity
+        actor["obs_mean"], actor["obs_std"] = torch.zeros(1, obs_dim), torch.full((1, obs_dim), 1.0 - NORMALIZER_EPS)
     return {
         "actor": actor,
         "obs_dim": int(checkpoint["obs_dim"]),

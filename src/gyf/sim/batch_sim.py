@@ -94,6 +94,7 @@ class BatchSim:
         # Action history at control rate; slot 0 is the newest.
         self._history_len = math.ceil(self.delay_substeps / SUBSTEPS) + 1
         self._actions = np.zeros((self._history_len, self.n, c.NUM_JOINTS))
+        self._kp_scales = np.ones((self._history_len, self.n))
         # Substep j of a step uses the action issued at (j - delay) substeps.
         self._ctrl_slot = np.array(
             [math.ceil((self.delay_substeps - j) / SUBSTEPS) for j in range(SUBSTEPS)]
@@ -120,14 +121,15 @@ class BatchSim:
         self.sensed_body_ids = np.array([m.body(b).id for b in SENSED_BODIES])
         self.sensed_body_mass = m.body_mass[self.sensed_body_ids].copy()  # nominal (B,)
         self._out: dict = {}
-        self._apply_gains(np.arange(self.n), np.ones(self.n))
         self.reset_default(np.arange(self.n))
+        self._apply_gains(np.arange(self.n), np.ones(self.n))
 
     # --- state ----------------------------------------------------------------
     def reset_default(self, ids: np.ndarray) -> None:
         """Model defaults (ball parked), zero actions."""
         self.batch.reset(ids, stage=mujoco.mjtStage.mjSTAGE_NONE)
         self._actions[:, ids] = 0.0
+        self._kp_scales[:, ids] = 1.0
         self._warn_total[ids] = self.batch.warning[ids, :, 1].sum(axis=1)
 
     def set_state(self, ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, q_target: np.ndarray) -> None:
@@ -142,6 +144,7 @@ class BatchSim:
         self.warmstart[ids] = 0.0
         self.ctrl[ids] = q_target
         self._actions[:, ids] = q_target[None]
+        self._kp_scales[:, ids] = 1.0
         self.batch.forward(ids)
         self._warn_total[ids] = self.batch.warning[ids, :, 1].sum(axis=1)
 
@@ -166,10 +169,13 @@ class BatchSim:
         action: (n, 12) joint targets (rad), clipped to the joint ranges.
         kp_scale: (n,) multiplier of each simulation's Kp this step (0 = damping).
         """
-        all_ids = np.arange(self.n)
-        self._apply_gains(all_ids, np.ones(self.n) if kp_scale is None else kp_scale)
         self._actions = np.roll(self._actions, 1, axis=0)
         self._actions[0] = np.clip(action, c.JOINT_LOWER_RAD, c.JOINT_UPPER_RAD)
+        # Gains are model parameters, fixed within one batch call: a Kp switch (e.g. to damping)
+        # takes the delay of the step's first substep, rounded to whole control steps.
+        self._kp_scales = np.roll(self._kp_scales, 1, axis=0)
+        self._kp_scales[0] = 1.0 if kp_scale is None else kp_scale
+        self._apply_gains(np.arange(self.n), self._kp_scales[self._ctrl_slot[0]])
         self._ctrl[:] = self._actions[self._ctrl_slot].transpose(1, 0, 2)
         out = self.batch.rollout(
             SUBSTEPS,

@@ -85,7 +85,11 @@ class FallEnv:
         self.step_count[ids] = 0
         self.active[ids] = self.scenario.handover == "start"
         self.ball_touched[ids] = False
-        self.ball_gone[ids] = not self.sim.has_ball
+        if self.sim.has_ball:  # starts without a strike leave the ball parked
+            v = self.sim.ball_qvel_adr
+            self.ball_gone[ids] = ~np.any(st.qvel[:, v : v + 3] != 0.0, axis=1)
+        else:
+            self.ball_gone[ids] = True
         self.foot_contact[ids] = False
         obs = self._observe(ids)
         self.history.reset(ids, obs)

@@ -115,11 +115,15 @@ class TransitionTask:
         self.obs = np.zeros((self.n, self.num_obs))
         self._last_contact_z = np.zeros(self.n)
         self._last_foot_z = np.zeros((self.n, 4))
+        self.episode_step = np.zeros(self.n, dtype=np.int64)
 
     # --- episode bookkeeping -----------------------------------------------------------
     def reset(self) -> tuple[np.ndarray, np.ndarray]:
         self.obs = self.env.reset()
         self._begin(np.arange(self.n))
+        # Stagger the first episodes' time-outs so that each rollout mixes every phase of a
+        # fall instead of all environments landing in the same iteration.
+        self.episode_step[:] = self.env.rng.integers(0, self.max_episode_length, size=self.n)
         return self.obs, self.privileged()
 
     def _begin(self, ids: np.ndarray) -> None:
@@ -127,6 +131,9 @@ class TransitionTask:
         self._peak_contact[ids] = 0.0
         self._peak_jerk[ids] = 0.0
         self._peak_acc[ids] = 0.0
+        self._last_contact_z[ids] = 0.0
+        self._last_foot_z[ids] = 0.0
+        self.episode_step[ids] = 0
 
     def target_mode_index(self) -> np.ndarray:
         """0 (regular) where the belly faces down, 1 (reversed) where the back does, (n,)."""
@@ -182,18 +189,20 @@ class TransitionTask:
             mode=stable_mode,
             physics_dt_s=PHYSICS_DT_S,
         )
+        stable = ~out.unstable  # a diverged step's records are not physics: kept out of rewards and logs
         reward = np.zeros(self.n)
         log: dict[str, float] = {}
         for name, w in self.scales.items():
             if w == 0.0:
                 continue
-            value = TERMS[name](ctx)
+            value = np.where(stable, TERMS[name](ctx), 0.0)
             reward += w * value * CONTROL_DT_S
-            log[f"Reward/{name}"] = float((w * value * CONTROL_DT_S).mean())
-            log[f"Term/{name}"] = float(value.mean())
+            if stable.any():
+                log[f"Reward/{name}"] = float((w * value * CONTROL_DT_S)[stable].mean())
+                log[f"Term/{name}"] = float(value[stable].mean())
         self._prev_net_force_z = net_z[:, -1]
-        self._last_contact_z = np.abs(rec.contact_w[:, -1, sim.non_foot_body_ids, 2]).sum(axis=-1)
-        self._last_foot_z = rec.contact_w[:, -1, sim.foot_body_ids, 2]
+        self._last_contact_z = np.where(stable, np.abs(rec.contact_w[:, -1, sim.non_foot_body_ids, 2]).sum(axis=-1), 0.0)
+        self._last_foot_z = np.where(stable[:, None], rec.contact_w[:, -1, sim.foot_body_ids, 2], 0.0)
 
         # Safety metrics of the running episodes (as in evaluation).
         base_acc = kinematic_acc(rec.base_acc_w)
@@ -206,11 +215,14 @@ class TransitionTask:
         contact = non_foot_contact_force(rec.contact_w, sim.non_foot_body_ids)
         np.maximum(self._peak_contact, contact.max(axis=1), out=self._peak_contact)
 
-        time_out = env.step_count >= self.max_episode_length
-        reward[out.unstable] = 0.0
-        done = time_out | out.unstable
-        if time_out.any():
-            ids = np.flatnonzero(time_out)
+        self.episode_step += 1
+        ended = self.episode_step >= self.max_episode_length
+        # An unstable simulation (already reset by the env) ends its episode like a time-out:
+        # bootstrapped, so that blowing up the physics is never a way out of negative rewards.
+        time_out = ended | out.unstable
+        done = time_out
+        if (ended & stable).any():
+            ids = np.flatnonzero(ended & stable)
             modes = stable_mode[ids]
             log["Episode/stable_mode_fraction"] = float(np.isin(modes, (Mode.REGULAR, Mode.REVERSED)).mean())
             log["Episode/reversed_mode_fraction"] = float((modes == Mode.REVERSED).mean())
