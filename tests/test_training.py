@@ -124,3 +124,25 @@ def test_eval_with_a_trained_checkpoint(trained, tmp_path):
     assert code == 0, lines
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["controller"] == "transition" and summary["rollouts"] == 2
+
+
+def test_sigterm_saves_a_checkpoint_and_exits_cleanly(tmp_path):
+    import signal
+    import time
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gyf.cli", "train", "transition", "--task.num-envs", "8", "--task.episode-s", "0.2",
+         "--num-steps-per-env", "6", "--max-iterations", "100000", "--log-dir", str(tmp_path)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    progress = tmp_path / "progress.csv"
+    deadline = time.time() + 120
+    while time.time() < deadline and (not progress.exists() or len(progress.read_text().splitlines()) < 3):
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    state = torch.load(tmp_path / "model_latest.pt", weights_only=False)
+    rows = len(progress.read_text().strip().splitlines()) - 1
+    assert state["iter"] == rows >= 2
+    assert "checkpoint" in out

@@ -13,6 +13,7 @@ import csv
 import dataclasses
 import io
 import json
+import signal
 import time
 from collections import defaultdict
 from dataclasses import dataclass
@@ -99,6 +100,13 @@ def train(cfg: TrainCfg, show_progress: bool = True) -> TrainReport:
     obs = env.get_observations()
     alg.train_mode()
     it = start_it
+    # SIGTERM/SIGINT finish the current iteration, write the checkpoint and return.
+    stop = {"requested": False}
+
+    def request_stop(signum, frame):
+        stop["requested"] = True
+
+    previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGTERM, signal.SIGINT)}
     with Progress(
         TextColumn("[bold]train[/] it"),
         MofNCompleteColumn(),
@@ -162,9 +170,14 @@ def train(cfg: TrainCfg, show_progress: bool = True) -> TrainReport:
                 f"lr {alg.learning_rate:.1e}",
             )
             now = time.perf_counter()
-            if now - last_ckpt >= 60.0 * cfg.checkpoint_every_min or it == cfg.max_iterations:
+            due = now - last_ckpt >= 60.0 * cfg.checkpoint_every_min
+            if due or it == cfg.max_iterations or stop["requested"]:
                 save_checkpoint(log_dir / CHECKPOINT_LATEST, alg, cfg, it, env_steps, wall)
                 last_ckpt = now
+            if stop["requested"]:
+                break
+    for sig, handler in previous.items():
+        signal.signal(sig, handler)
     writer.close()
     curve.close()
     seg = time.perf_counter() - seg_start
