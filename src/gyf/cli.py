@@ -78,6 +78,8 @@ class RenderCmd:
     scenario: str = "drop"
     seed: int = 0
     out: Path = Path("runs/rollout.mp4")
+    strip: Path | None = None
+    """Also write 8 evenly spaced frames side by side to this PNG."""
     width: int = 640
     height: int = 480
 
@@ -298,7 +300,11 @@ def run_render(cmd: RenderCmd) -> None:
     if cmd.width <= 0 or cmd.height <= 0:
         raise UserError("--width and --height must be positive")
     _check_writable_dir(cmd.out.parent)
-    frames = render_rollout(cmd.controller, cmd.scenario, cmd.seed, cmd.out, cmd.width, cmd.height, checkpoint=cmd.checkpoint)
+    if cmd.strip is not None and cmd.strip.suffix.lower() != ".png":
+        raise UserError(f"--strip must end in .png, got {str(cmd.strip)!r}")
+    frames = render_rollout(
+        cmd.controller, cmd.scenario, cmd.seed, cmd.out, cmd.width, cmd.height, checkpoint=cmd.checkpoint, strip=cmd.strip
+    )
     print(f"wrote {cmd.out} ({frames} frames at 50 fps)")
 
 

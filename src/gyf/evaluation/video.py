@@ -25,8 +25,12 @@ def render_rollout(
     height: int = 480,
     env_cfg: EnvCfg = EnvCfg(),
     checkpoint: Path | None = None,
+    strip: Path | None = None,
 ) -> int:
-    """Render one rollout at the control rate (50 fps) to ``out`` (mp4); returns the frame count."""
+    """Render one rollout at the control rate (50 fps) to ``out`` (mp4); returns the frame count.
+
+    ``strip``: also write 8 evenly spaced frames side by side as a PNG (for docs).
+    """
     cfg = EnvCfg(1, env_cfg.action_delay_s, 1, env_cfg.noise, env_cfg.randomization)
     env = FallEnv(get_scenario(scenario), cfg, seed)
     ctrl = make_controller(controller, 1, checkpoint)
@@ -46,4 +50,8 @@ def render_rollout(
             frames.append(renderer.render().copy())
     out.parent.mkdir(parents=True, exist_ok=True)
     imageio.mimwrite(out, np.stack(frames), fps=round(1.0 / CONTROL_DT_S), macro_block_size=8)
+    if strip is not None:
+        picks = np.linspace(0, len(frames) - 1, 8).round().astype(int)
+        strip.parent.mkdir(parents=True, exist_ok=True)
+        imageio.imwrite(strip, np.concatenate([frames[i] for i in picks], axis=1))
     return len(frames)
