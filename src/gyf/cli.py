@@ -201,7 +201,7 @@ def run_eval(cmd: EvalCmd) -> None:
 
 def run_suite(cmd: SuiteCmd) -> None:
     from gyf.evaluation.runner import run_rollouts, write_results
-    from gyf.evaluation.suite import suite_table
+    from gyf.evaluation.suite import reduction_table, suite_table
 
     for c in cmd.controllers:
         for sc in cmd.scenarios:
@@ -216,7 +216,7 @@ def run_suite(cmd: SuiteCmd) -> None:
             result = run_rollouts(c, sc, cmd.rollouts, cmd.seed, env_cfg)
             write_results(result, cmd.out / f"{sc}_{c}")
             summaries.append(result.summary)
-    table = suite_table(summaries)
+    table = suite_table(summaries) + "\n" + reduction_table(summaries)
     (cmd.out / "results.md").write_text(table)
     print(table)
     print(f"wrote {cmd.out}/results.md and one folder per cell")

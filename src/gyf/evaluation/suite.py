@@ -41,3 +41,24 @@ def suite_table(summaries: list[dict]) -> str:
             + f" | {_cell(s['peak_base_acc_m_s2'])} | {modes} | {s['unstable_resets']} | {paper_txt} |"
         )
     return "\n".join(lines) + "\n"
+
+
+def reduction_table(summaries: list[dict], baseline: str = "damping") -> str:
+    """Per scenario, how much lower each controller's means are than the baseline's, next to the paper's."""
+    base = {s["scenario"]: s for s in summaries if s["controller"] == baseline}
+    lines = [
+        f"| scenario | controller | contact force vs {baseline} | jerk vs {baseline} | net force vs {baseline} | paper GYF vs Damping |",
+        "|---|---|---|---|---|---|",
+    ]
+    for s in summaries:
+        b = base.get(s["scenario"])
+        if s["controller"] == baseline or b is None:
+            continue
+        ours = []
+        for k in _KEYS:
+            m, mb = s[k]["mean"], b[k]["mean"]
+            ours.append("-" if m is None or mb is None else f"{100 * (m - mb) / mb:+.0f} %")
+        gyf, damp = PAPER_TABLE_I.get((s["scenario"], "gyf")), PAPER_TABLE_I.get((s["scenario"], "damping"))
+        paper = " / ".join(f"{100 * (g[0] - d[0]) / d[0]:+.0f} %" for g, d in zip(gyf, damp)) if gyf and damp else "-"
+        lines.append(f"| {s['scenario']} | {s['controller']} | " + " | ".join(ours) + f" | {paper} |")
+    return "\n".join(lines) + "\n" if len(lines) > 2 else ""
