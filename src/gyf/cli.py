@@ -50,7 +50,7 @@ class EvalCmd:
 class SuiteCmd:
     """Every evaluation scenario with every listed controller; writes a markdown table."""
 
-    controllers: tuple[str, ...] = ("damping", "hold")
+    controllers: tuple[str, ...] = ("damping", "hold", "transition")
     scenarios: tuple[str, ...] = ("stage", "ball", "drop")
     rollouts: int = 5000
     seed: int = 0
