@@ -126,9 +126,7 @@ def _rest_on(kin: Kinematics, st: InitialStates, ground_z: float, clearance: flo
         st.qpos[i, 2] = ground_z + clearance - kin.lowest_point(st.qpos[i])
 
 
-def _launch_ball(
-    kin: Kinematics, st: InitialStates, rng: np.random.Generator, speed: np.ndarray, direction_w: np.ndarray
-) -> None:
+def _launch_ball(kin: Kinematics, st: InitialStates, speed: np.ndarray, direction_w: np.ndarray) -> None:
     """Ball centre BALL_START_DISTANCE_M from each robot's CoM, flying at it (gravity-compensated)."""
     a = kin.model.joint("ball_free").qposadr[0]
     v = kin.model.joint("ball_free").dofadr[0]
@@ -179,7 +177,7 @@ def sample_ball(kin: Kinematics, rng: np.random.Generator, k: int) -> InitialSta
     """Standing on the hind feet; a 10 kg ball at 1-5 m/s from a random horizontal direction."""
     st = _base_states(kin.model, k, STANDING.q, _yawed(STANDING, rng.uniform(-np.pi, np.pi, size=k)))
     _rest_on(kin, st, 0.0, 0.001)
-    _launch_ball(kin, st, rng, rng.uniform(1.0, 5.0, size=k), _horizontal_dirs(rng, k))
+    _launch_ball(kin, st, rng.uniform(1.0, 5.0, size=k), _horizontal_dirs(rng, k))
     return st
 
 
@@ -217,7 +215,7 @@ def _near_mode(kin: Kinematics, rng: np.random.Generator, k: int, nominal: Nomin
         # From the side: along the robot's lateral axis, signed speed in -5..5 m/s.
         side_w = np.stack([-np.sin(yaw), np.cos(yaw), np.zeros(k)], axis=1)
         speed = rng.uniform(-5.0, 5.0, size=k)
-        _launch_ball(kin, st, rng, np.abs(speed), side_w * np.sign(speed)[:, None])
+        _launch_ball(kin, st, np.abs(speed), side_w * np.sign(speed)[:, None])
     return st
 
 

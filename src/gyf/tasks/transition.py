@@ -20,7 +20,8 @@ from gyf.sim.arrays import vec_norm
 from gyf.sim.batch_sim import CONTROL_DT_S
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.modes import REGULAR, REVERSED, Mode
-from gyf.tasks.observations import OBS_HISTORY_DIM, projected_gravity
+from gyf.sim.randomization import RandomizationCfg
+from gyf.tasks.observations import OBS_HISTORY_DIM, NoiseCfg, projected_gravity
 from gyf.tasks.rewards import TERMS, RewardContext
 from gyf.tasks.scenarios import get_scenario
 
@@ -83,9 +84,6 @@ class TransitionTask:
     num_actions = 12
 
     def __init__(self, cfg: TransitionTaskCfg, seed: int):
-        from gyf.sim.randomization import RandomizationCfg
-        from gyf.tasks.observations import NoiseCfg
-
         self.cfg = cfg
         env_cfg = EnvCfg(
             num_envs=cfg.num_envs,
