@@ -5,6 +5,7 @@ import json
 import numpy as np
 
 from gyf.controllers.base import PDCommand
+from gyf.evaluation.metrics import MetricAccumulator
 from gyf.evaluation.runner import METRIC_KEYS, run_rollouts, write_results
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.modes import REGULAR
@@ -35,7 +36,7 @@ def test_damping_drop_numbers_are_physical():
 
 
 def test_eval_writes_csv_summary_and_series(tmp_path):
-    r = run_rollouts("hold", "ball", 4, seed=0, env_cfg=EnvCfg(num_envs=4), show_progress=False)
+    r = run_rollouts("hold", "ball", 4, seed=0, env_cfg=EnvCfg(num_envs=4), show_progress=False, working="hold")
     write_results(r, tmp_path)
     summary = json.loads((tmp_path / "summary.json").read_text())
     for key in (*METRIC_KEYS, "final_mode_fraction", "unstable_resets", "rollouts", "seed", "controller", "scenario"):
@@ -44,7 +45,7 @@ def test_eval_writes_csv_summary_and_series(tmp_path):
     rows = (tmp_path / "rollouts.csv").read_text().strip().splitlines()
     assert len(rows) == 5
     series = np.load(tmp_path / "series.npz")
-    assert series["contact_force_n"].shape == (4, 600)
+    assert series["contact_force_n"].shape == (4, 800)  # 1 s standing + 3 s, 4 substeps per 20 ms
     # The ball hits the standing robot: contact force is non-zero at some point.
     assert series["contact_force_n"].max() > 10.0
 
@@ -54,9 +55,11 @@ def test_ball_hands_over_at_contact_and_is_removed():
     env.reset()
     assert not env.active.any()
     hold = PDCommand(np.tile(env.initial_q_target[0], (4, 1)), np.ones(4))
-    for _ in range(50):
+    for _ in range(env.disturbance_step + 50):
         env.step(hold)
-    assert env.ball_touched.all() and env.active.all() and env.ball_gone.all()
+    # PD alone does not balance the standing pose: a robot already tipping may dodge the ball,
+    # which then hands over at its 1 s time-out.
+    assert env.ball_touched.sum() >= 3 and env.active.all() and env.ball_gone.all()
     assert (env.sim.qpos[:, env.sim.ball_qpos_adr + 2] > 5.0).all()  # parked
 
 
@@ -68,3 +71,28 @@ def test_unstable_env_is_reset_and_counted():
     assert out.unstable.tolist() == [False, False, True]
     assert env.unstable_resets == 1
     assert env.step_count[2] == 0 and np.isfinite(env.sim.qvel).all()
+
+
+def test_peaks_count_only_from_the_handover():
+    acc = MetricAccumulator(2, 2, 2, 0.005, base_mass_kg=np.array([5.0, 5.0]))
+    still = np.zeros((2, 2, 3))
+    big = np.array([500.0, 500.0])[:, None] * np.ones((2, 2))
+    # Step 1: both bodies pressed with 500 N, only env 1 handed over; step 2: 100 N, both.
+    acc.update(still, big, np.zeros((2, 2, 12)), active=np.array([False, True]))
+    acc.update(still, big / 5, np.zeros((2, 2, 12)), active=np.array([True, True]))
+    r = acc.result()
+    np.testing.assert_allclose(r.peak_contact_force_n, [100.0, 500.0])
+    assert r.contact_force_series_n[0].tolist() == [500.0, 500.0, 100.0, 100.0]  # series keep every step
+
+
+def test_ball_scenario_records_the_working_policy():
+    r = run_rollouts("damping", "ball", 2, seed=0, env_cfg=EnvCfg(num_envs=2), show_progress=False, working="hold")
+    assert r.summary["working_policy"] == "hold"
+    assert (r.peaks["peak_contact_force_n"] > 10.0).all()
+
+
+def test_standup_reports_standing_success():
+    r = run_rollouts("hold-regular", "standup", 2, seed=0, env_cfg=EnvCfg(num_envs=2), show_progress=False)
+    assert r.summary["standing_success_fraction"] == 0.0  # holding the regular pose never stands up
+    assert r.summary["final_mode_fraction"]["regular"] == 1.0
+    assert r.contact_series_n.shape == (2, 12 * 50 * 4)

@@ -5,6 +5,9 @@ import pytest
 
 from gyf.tasks.rewards import (
     RewardContext,
+    balance_angular_velocity,
+    balance_front_feet_contact,
+    balance_hind_feet_air,
     safety_contact_force_z,
     safety_net_force_z,
     safety_yank_z,
@@ -38,6 +41,9 @@ def ctx(**kw):
         action=np.zeros((n, 12)),
         last_action=np.zeros((n, 12)),
         mode=np.array([Mode.REGULAR]),
+        goal_modes=(Mode.REGULAR, Mode.REVERSED),
+        ang_vel_b=np.zeros((n, 3)),
+        foot_contact=np.ones((n, 4), dtype=bool),
         physics_dt_s=DT,
     )
     base.update(kw)
@@ -94,7 +100,18 @@ def test_smooth_terms():
     assert smooth_action_rate(ctx(action=a))[0] == pytest.approx(0.25)
 
 
-def test_stable_mode_bonus_counts_only_flat_modes():
+def test_stable_mode_bonus_counts_only_the_goal_modes():
     modes = np.array([Mode.REGULAR, Mode.REVERSED, Mode.STANDING, Mode.NONE])
-    c = ctx(mode=modes)
-    np.testing.assert_array_equal(stable_mode_bonus(c), [1.0, 1.0, 0.0, 0.0])
+    np.testing.assert_array_equal(stable_mode_bonus(ctx(mode=modes)), [1.0, 1.0, 0.0, 0.0])
+    standing = ctx(mode=modes, goal_modes=(Mode.STANDING,))
+    np.testing.assert_array_equal(stable_mode_bonus(standing), [0.0, 0.0, 1.0, 0.0])
+
+
+def test_balance_terms_on_a_hopping_wobbling_robot():
+    # FR down, FL up, RR up, RL down; spinning at 1 rad/s about x and 2 rad/s about y.
+    c = ctx(foot_contact=np.array([[True, False, False, True]]), ang_vel_b=np.array([[1.0, 2.0, 0.0]]))
+    assert balance_front_feet_contact(c)[0] == 1.0
+    assert balance_hind_feet_air(c)[0] == 1.0
+    assert balance_angular_velocity(c)[0] == pytest.approx(5.0)
+    still = ctx(foot_contact=np.array([[False, False, True, True]]))
+    assert (balance_front_feet_contact(still)[0], balance_hind_feet_air(still)[0]) == (0.0, 0.0)

@@ -4,8 +4,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from gyf.robot.go1_model import BALL_RADIUS_M, SceneCfg
 from gyf.tasks.observations import projected_gravity
+from gyf.controllers.base import PDCommand
+from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.scenarios import SCENARIOS, Kinematics, get_scenario
 
 
@@ -38,44 +39,61 @@ def test_drop_orientations_cover_the_sphere():
     assert gz.var() == pytest.approx(1 / 3, abs=0.05)
 
 
-def test_ball_speed_in_range_and_aimed_at_the_robot():
-    sc = get_scenario("ball")
-    kin = Kinematics(sc.scene)
-    st = sc.sample(kin, np.random.default_rng(2), 50)
-    a = kin.model.joint("ball_free").qposadr[0]
-    v = kin.model.joint("ball_free").dofadr[0]
-    speed = np.linalg.norm(st.qvel[:, v : v + 3], axis=1)
-    assert speed.min() >= 1.0 and speed.max() <= 5.0
-    assert speed.max() - speed.min() > 3.0
-    for i in range(50):
-        com = kin.robot_com(st.qpos[i])
-        to_robot = com - st.qpos[i, a : a + 3]
-        vel = st.qvel[i, v : v + 3]
-        assert vel[2] == 0.0  # horizontal
-        cos = to_robot @ vel / (np.linalg.norm(to_robot) * speed[i])
-        assert cos == pytest.approx(1.0, abs=1e-9)
-        # The ball starts clear of the robot.
-        d = mujoco.MjData(kin.model)
-        d.qpos[:] = st.qpos[i]
-        mujoco.mj_forward(kin.model, d)
-        ball = kin.model.geom("ball").id
-        assert all(ball not in (c.geom1, c.geom2) for c in d.contact[: d.ncon])
-    assert np.linalg.norm(to_robot) > BALL_RADIUS_M
+def run_working_phase(name, k, seed):
+    """Step a scenario's env through its working phase with PD holding the start pose."""
+    env = FallEnv(get_scenario(name), EnvCfg(num_envs=k), seed=seed)
+    env.reset()
+    hold = PDCommand(env.initial_q_target.copy(), np.ones(k))
+    for _ in range(env.disturbance_step - 1):
+        env.step(hold)
+    before = env.sim.qvel[:, :3].copy(), env.sim.qpos.copy()
+    env.step(hold)
+    return env, hold, before
+
+
+def test_ball_is_launched_at_the_standing_robot_after_the_working_phase():
+    env, _, (_, qpos_before) = run_working_phase("ball", 40, seed=2)
+    s = env.sim
+    assert env.disturbance_step == 50  # 1 s at 50 Hz
+    a, v = s.ball_qpos_adr, s.ball_qvel_adr
+    vel = s.qvel[:, v : v + 3]
+    speed = np.linalg.norm(vel, axis=1)
+    assert speed.min() >= 1.0 and speed.max() <= 5.0 and speed.max() - speed.min() > 2.5
+    assert (vel[:, 2] == 0.0).all()  # horizontal
+    assert (qpos_before[:, a + 2] > 5.0).all()  # parked until then
+    for i in range(40):
+        com = env.kin.robot_com(s.qpos[i])
+        to_robot = com - s.qpos[i, a : a + 3]
+        assert np.linalg.norm(to_robot) == pytest.approx(0.40)
+        assert to_robot @ vel[i] / (np.linalg.norm(to_robot) * speed[i]) == pytest.approx(1.0, abs=1e-9)
+    assert not env.active.any() and not env.ball_gone.any()
+
+
+def test_ball3_flies_at_exactly_3_m_s():
+    env, _, _ = run_working_phase("ball3", 4, seed=0)
+    v = env.sim.ball_qvel_adr
+    np.testing.assert_allclose(np.linalg.norm(env.sim.qvel[:, v : v + 3], axis=1), 3.0)
 
 
 def test_stage_robot_stands_on_hind_feet_at_the_0_4_m_edge():
     sc = get_scenario("stage")
     kin = Kinematics(sc.scene)
     st = sc.sample(kin, np.random.default_rng(3), 20)
-    feet_ids = kin.hind_feet
     for qpos in st.qpos:
-        feet = kin.hind_feet_mid(qpos)
-        assert -0.0301 <= feet[0] <= 0.0  # on the stage, at most 3 cm from the edge
-        lowest_foot = kin.data.xpos[feet_ids, 2].min()
-        assert lowest_foot == pytest.approx(0.4 + 0.02 + 0.001, abs=1e-9)  # 1 mm above the stage top
+        feet = kin.hind_feet_pos(qpos)
+        assert -0.0301 <= feet[:, 0].max() <= 0.0  # both on the stage, the nearer at most 3 cm from the edge
+        assert feet[:, 2].min() > 0.4
         assert contacts_with_ground(kin, qpos) == 0
-    # Tipping towards the drop (+x): positive pitch rate about world y.
-    assert (st.qvel[:, 0] > 0).all()
+        assert contacts_with_ground(kin, qpos, -0.0015) > 0  # 1 mm above the stage top
+    g = projected_gravity(st.qpos[:, 3:7])
+    assert (g[:, 0] < -0.99).all()  # nose up
+
+
+def test_stage_push_sends_the_robot_towards_the_drop_and_hands_over():
+    env, _, (vel_before, _) = run_working_phase("stage", 8, seed=3)
+    gain = env.sim.qvel[:, 0] - vel_before[:, 0]
+    assert (gain > 0.3).all() and (gain < 1.7).all()  # the 0.5-1.5 m/s push, +x, plus one step of motion
+    assert env.active.all()
 
 
 def test_training_starts_near_modes_launch_side_balls():

@@ -14,7 +14,8 @@ from gyf.errors import PolicyLoadError
 from gyf.runtime.export import export_onnx
 from gyf.tasks.modes import REGULAR, REVERSED
 from gyf.robot import go1_constants as c
-from gyf.tasks.transition import TransitionTask, TransitionTaskCfg, action_to_joint_targets
+from gyf.tasks.actions import action_to_joint_targets
+from gyf.tasks.transition import TransitionTask, TransitionTaskCfg
 from gyf.training.config import TrainCfg
 from gyf.training.trainer import train
 
@@ -69,7 +70,7 @@ def test_target_mode_follows_which_way_up_the_trunk_is():
     task.reset()
     task.env.sim.qpos[0, 3:7] = REGULAR.quat_wxyz
     task.env.sim.qpos[1, 3:7] = REVERSED.quat_wxyz
-    assert task.target_mode_index().tolist() == [0, 1]
+    assert task.target_index().tolist() == [0, 1]
     step = task.step(np.zeros((2, 12)))
     assert step.obs.shape == (2, 138) and step.privileged.shape == (2, 16)
     assert np.isfinite(step.reward).all() and (step.reward < 0).all()

@@ -28,11 +28,13 @@ class EvalCmd:
     """Run a controller on a scenario and write rollouts.csv, summary.json and series.npz."""
 
     controller: str = "damping"
-    """Controller name (damping, hold, hold-regular, hold-reversed, transition)."""
+    """Controller name (damping, hold, hold-regular, hold-reversed, transition, standing, recovery)."""
     checkpoint: Path | None = None
     """Policy file or training checkpoint for a learned controller (default: the shipped policy)."""
     scenario: str = "drop"
-    """stage, ball, drop, or a training distribution (train_air, train_regular, train_reversed)."""
+    """stage, ball, ball3, drop, standup, reversed, or a training distribution (train, train_air, ...)."""
+    working: str = "standing"
+    """Working policy that drives before the handover in stage and ball (the shipped standing policy; 'hold' holds the pose by PD)."""
     rollouts: int = 100
     seed: int = 0
     out: Path = Path("runs/eval")
@@ -55,6 +57,8 @@ class SuiteCmd:
     rollouts: int = 5000
     seed: int = 0
     out: Path = Path("runs/suite")
+    working: str = "standing"
+    """Working policy that drives before the handover in stage and ball (the shipped standing policy; 'hold' holds the pose by PD)."""
     envs: int = 250
     threads: int = 2
 
@@ -78,6 +82,8 @@ class RenderCmd:
     scenario: str = "drop"
     seed: int = 0
     out: Path = Path("runs/rollout.mp4")
+    working: str = "standing"
+    """Working policy that drives before the handover in stage and ball (the shipped standing policy; 'hold' holds the pose by PD)."""
     strip: Path | None = None
     """Also write 8 evenly spaced frames side by side to this PNG."""
     width: int = 640
@@ -176,13 +182,16 @@ def run_eval(cmd: EvalCmd) -> None:
     from gyf.evaluation.runner import METRIC_KEYS, run_rollouts, write_results
 
     _check_names(cmd.controller, cmd.scenario)
+    _check_names(cmd.working, cmd.scenario)
     _check_checkpoint(cmd.controller, cmd.checkpoint)
     _check_delay(cmd.action_delay_s)
     for name in ("rollouts", "envs", "threads"):
         if getattr(cmd, name) <= 0:
             raise UserError(f"--{name} must be positive, got {getattr(cmd, name)}")
     _check_writable_dir(cmd.out)
-    result = run_rollouts(cmd.controller, cmd.scenario, cmd.rollouts, cmd.seed, _env_cfg(cmd), checkpoint=cmd.checkpoint)
+    result = run_rollouts(
+        cmd.controller, cmd.scenario, cmd.rollouts, cmd.seed, _env_cfg(cmd), checkpoint=cmd.checkpoint, working=cmd.working
+    )
     write_results(result, cmd.out)
     s = result.summary
     table = Table(title=f"{cmd.controller} on {cmd.scenario}: {cmd.rollouts} rollouts, seed {cmd.seed}")
@@ -194,6 +203,8 @@ def run_eval(cmd: EvalCmd) -> None:
         table.add_row(k, "-" if mean is None else f"{mean:.1f}", "-" if std is None else f"{std:.1f}")
     for mode, frac in s["final_mode_fraction"].items():
         table.add_row(f"final mode {mode}", f"{100 * frac:.1f} %", "")
+    if "standing_success_fraction" in s:
+        table.add_row("standing success (up within 2 s, up at the end)", f"{100 * s['standing_success_fraction']:.1f} %", "")
     table.add_row("unstable resets", str(s["unstable_resets"]), "")
     Console().print(table)
     print(f"wrote {cmd.out}/rollouts.csv, summary.json, series.npz in {s['wall_s']:.1f} s")
@@ -203,7 +214,7 @@ def run_suite(cmd: SuiteCmd) -> None:
     from gyf.evaluation.runner import run_rollouts, write_results
     from gyf.evaluation.suite import reduction_table, suite_table
 
-    for c in cmd.controllers:
+    for c in (*cmd.controllers, cmd.working):
         for sc in cmd.scenarios:
             _check_names(c, sc)
     if cmd.rollouts <= 0 or cmd.envs <= 0 or cmd.threads <= 0:
@@ -213,7 +224,7 @@ def run_suite(cmd: SuiteCmd) -> None:
     summaries = []
     for sc in cmd.scenarios:
         for c in cmd.controllers:
-            result = run_rollouts(c, sc, cmd.rollouts, cmd.seed, env_cfg)
+            result = run_rollouts(c, sc, cmd.rollouts, cmd.seed, env_cfg, working=cmd.working)
             write_results(result, cmd.out / f"{sc}_{c}")
             summaries.append(result.summary)
     table = suite_table(summaries) + "\n" + reduction_table(summaries)
@@ -235,7 +246,7 @@ def run_bench(cmd: BenchCmd) -> None:
     print(f"throughput ratio env/raw: {r.ratio:.2f}")
 
 
-TRAIN_TASKS = ("transition",)
+TRAIN_TASKS = ("transition", "standing", "recovery")
 
 
 def run_train(cfg) -> None:
@@ -250,13 +261,20 @@ def run_train(cfg) -> None:
     _check_delay(cfg.task.action_delay_s)
     if cfg.resume is not None and not Path(cfg.resume).is_file():
         raise UserError(f"checkpoint {str(cfg.resume)!r} not found")
+    if cfg.init_from is not None:
+        if cfg.resume is not None:
+            raise UserError("--init-from starts a new run and --resume continues one: give one of them")
+        _check_init_checkpoint(Path(cfg.init_from))
+    if cfg.init_std is not None and cfg.init_std <= 0:
+        raise UserError(f"--init-std must be positive, got {cfg.init_std}")
     _check_writable_dir(Path(cfg.log_dir))
     try:
         report = train(cfg)
     except RuntimeError as e:
         if "state_dict" in str(e) or "size mismatch" in str(e):
             first = str(e).strip().splitlines()
-            raise UserError(f"checkpoint {str(cfg.resume)!r} does not match the task: {first[-1].strip()}") from None
+            path = cfg.resume if cfg.resume is not None else cfg.init_from
+            raise UserError(f"checkpoint {str(path)!r} does not match the task: {first[-1].strip()}") from None
         raise
     print(
         f"{report.iterations} iterations, {report.env_steps:,} env steps, {report.wall_s / 60:.1f} min in all segments; "
@@ -266,12 +284,27 @@ def run_train(cfg) -> None:
     )
 
 
-def _train_default(argv: list[str]):
-    """TrainCfg defaults, or the resumed checkpoint's config; returns (default, argv without --resume)."""
-    from gyf.training.config import TrainCfg
+def _check_init_checkpoint(path: Path) -> None:
+    """--init-from needs an rsl-rl training checkpoint (actor and critic)."""
+    if not path.is_file():
+        raise UserError(f"checkpoint {str(path)!r} not found")
+    import torch
 
+    try:
+        data = torch.load(path, weights_only=False, map_location="cpu")
+    except Exception as e:  # noqa: BLE001 - any unreadable file is the user's to fix
+        raise UserError(f"cannot read checkpoint {str(path)!r}: {e}") from None
+    if not isinstance(data, dict) or "critic_state_dict" not in data:
+        raise UserError(f"{str(path)!r} is not a training checkpoint (a shipped policy file has no critic)")
+
+
+def _train_default(task: str, argv: list[str]):
+    """The task's TrainCfg defaults, or the resumed checkpoint's config; returns (cls, default, argv without --resume)."""
+    from gyf.training.config import TRAIN_CFGS
+
+    cls = TRAIN_CFGS[task]
     if "--resume" not in argv:
-        return TrainCfg(), argv
+        return cls, cls(), argv
     i = argv.index("--resume")
     if i + 1 >= len(argv):
         raise UserError("--resume needs a checkpoint path")
@@ -285,15 +318,16 @@ def _train_default(argv: list[str]):
         saved_cfg = saved["train_cfg"]
     except Exception as e:  # noqa: BLE001 - any unreadable file is the user's to fix
         raise UserError(f"cannot read checkpoint {str(path)!r}: {e}") from None
-    saved_cfg = {k: v for k, v in saved_cfg.items() if k != "resume"}
-    base = _apply(TrainCfg(), saved_cfg, f"checkpoint {str(path)!r}", "")
-    return dataclasses.replace(base, resume=path), argv[:i] + argv[i + 2 :]
+    saved_cfg = {k: v for k, v in saved_cfg.items() if k not in ("resume", "init_from", "init_std")}
+    base = _apply(cls(), saved_cfg, f"checkpoint {str(path)!r}", "")
+    return cls, dataclasses.replace(base, resume=path), argv[:i] + argv[i + 2 :]
 
 
 def run_render(cmd: RenderCmd) -> None:
     from gyf.evaluation.video import render_rollout
 
     _check_names(cmd.controller, cmd.scenario)
+    _check_names(cmd.working, cmd.scenario)
     _check_checkpoint(cmd.controller, cmd.checkpoint)
     if cmd.out.suffix.lower() != ".mp4":
         raise UserError(f"--out must end in .mp4, got {str(cmd.out)!r}")
@@ -303,7 +337,8 @@ def run_render(cmd: RenderCmd) -> None:
     if cmd.strip is not None and cmd.strip.suffix.lower() != ".png":
         raise UserError(f"--strip must end in .png, got {str(cmd.strip)!r}")
     frames = render_rollout(
-        cmd.controller, cmd.scenario, cmd.seed, cmd.out, cmd.width, cmd.height, checkpoint=cmd.checkpoint, strip=cmd.strip
+        cmd.controller, cmd.scenario, cmd.seed, cmd.out, cmd.width, cmd.height, checkpoint=cmd.checkpoint, strip=cmd.strip,
+        working=cmd.working,
     )
     print(f"wrote {cmd.out} ({frames} frames at 50 fps)")
 
@@ -483,10 +518,8 @@ def main(argv: list[str] | None = None) -> int:
             if not rest or rest[0] not in TRAIN_TASKS:
                 got = rest[0] if rest else "nothing"
                 raise UserError(f"train needs a task ({', '.join(TRAIN_TASKS)}), got {got!r}")
-            from gyf.training.config import TrainCfg
-
-            default, argv_rest = _train_default(rest[1:])
-            run_train(_parse(f"train {rest[0]}", TrainCfg, argv_rest, default))
+            cls, default, argv_rest = _train_default(rest[0], rest[1:])
+            run_train(_parse(f"train {rest[0]}", cls, argv_rest, default))
             return 0
         cls, fn = COMMANDS[name]
         fn(_parse(name, cls, rest))

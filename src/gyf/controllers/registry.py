@@ -9,7 +9,7 @@ from gyf.controllers.base import Controller
 from gyf.controllers.builtin import DampingController, HoldController
 from gyf.controllers.policy import PolicyController, shipped_policy_path
 from gyf.tasks.modes import Mode
-from gyf.tasks.transition import action_to_joint_targets
+from gyf.tasks.actions import action_to_joint_targets
 
 BUILTIN: dict[str, Callable[[int], Controller]] = {
     "damping": DampingController,
@@ -18,7 +18,7 @@ BUILTIN: dict[str, Callable[[int], Controller]] = {
     "hold-reversed": lambda n: HoldController(n, Mode.REVERSED),
 }
 # Learned controllers: name -> how their normalized actions become joint targets.
-LEARNED = {"transition": action_to_joint_targets}
+LEARNED = {"transition": action_to_joint_targets, "standing": action_to_joint_targets, "recovery": action_to_joint_targets}
 CONTROLLERS = (*BUILTIN, *LEARNED)
 
 

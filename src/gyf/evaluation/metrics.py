@@ -1,6 +1,7 @@
 """The paper's safety metrics, at physics rate (paper, "Metrics").
 
-Per rollout, over its whole horizon:
+Per rollout, over the steps the controller under test drives (from the scenario's
+handover to the end):
 
 * peak contact force (N): max over substeps of the total contact force on the
   robot's rigid bodies except the feet, sum over bodies of |F_contact,b|;
@@ -66,17 +67,23 @@ class MetricAccumulator:
         self.k = 0
         self.substeps = substeps
 
-    def update(self, acc_w: np.ndarray, contact_n: np.ndarray, torque: np.ndarray) -> None:
-        """acc_w (n, S, 3) kinematic acceleration, contact_n (n, S) non-foot force, torque (n, S, 12)."""
+    def update(self, acc_w: np.ndarray, contact_n: np.ndarray, torque: np.ndarray, active: np.ndarray | None = None) -> None:
+        """acc_w (n, S, 3) kinematic acceleration, contact_n (n, S) non-foot force, torque (n, S, 12).
+
+        active (n,) bool: rollouts whose peaks this step counts towards (default all); the
+        series record every step.
+        """
         acc_mag = vec_norm(acc_w)
         if self.prev_acc is None:
             jerk = jerk_magnitude(acc_w[:, 1:], acc_w[:, 0], self.dt_s)
         else:
             jerk = jerk_magnitude(acc_w, self.prev_acc, self.dt_s)
         self.prev_acc = acc_w[:, -1]
-        np.maximum(self.peak_jerk, jerk.max(axis=1), out=self.peak_jerk)
-        np.maximum(self.peak_acc, acc_mag.max(axis=1), out=self.peak_acc)
-        np.maximum(self.peak_contact, contact_n.max(axis=1), out=self.peak_contact)
+        if active is None:
+            active = np.ones(len(acc_w), dtype=bool)
+        self.peak_jerk = np.where(active, np.maximum(self.peak_jerk, jerk.max(axis=1)), self.peak_jerk)
+        self.peak_acc = np.where(active, np.maximum(self.peak_acc, acc_mag.max(axis=1)), self.peak_acc)
+        self.peak_contact = np.where(active, np.maximum(self.peak_contact, contact_n.max(axis=1)), self.peak_contact)
         s = slice(self.k * self.substeps, (self.k + 1) * self.substeps)
         self.contact_series[:, s] = contact_n
         self.torque_series[:, s] = vec_norm(torque)

@@ -3,6 +3,9 @@
 Outputs in ``out_dir``: ``rollouts.csv`` (one row per rollout), ``summary.json``
 (means and standard deviations over the stable rollouts) and ``series.npz``
 (physics-rate non-foot contact force and joint-torque magnitude per rollout).
+
+Before a scenario's handover the working policy drives (``working``, by default
+the shipped standing policy); the metrics count from the handover on.
 """
 
 from __future__ import annotations
@@ -17,14 +20,15 @@ import numpy as np
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from gyf.controllers.base import mix_commands
-from gyf.controllers.builtin import HoldController
 from gyf.controllers.registry import make_controller
 from gyf.evaluation.metrics import MetricAccumulator, kinematic_acc, non_foot_contact_force
 from gyf.robot.go1_model import PHYSICS_DT_S
-from gyf.sim.batch_sim import SUBSTEPS
+from gyf.sim.batch_sim import CONTROL_DT_S, SUBSTEPS
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.modes import MODE_NAMES, Mode
 from gyf.tasks.scenarios import get_scenario
+
+STANDUP_WITHIN_S = 2.0  # standing_success: standing by then, and still standing at the end
 
 METRIC_KEYS = ("peak_contact_force_n", "peak_base_jerk_m_s3", "peak_base_net_force_n", "peak_base_acc_m_s2")
 
@@ -48,6 +52,7 @@ def run_rollouts(
     env_cfg: EnvCfg = EnvCfg(),
     show_progress: bool = True,
     checkpoint: Path | None = None,
+    working: str = "standing",
 ) -> EvalResult:
     if rollouts <= 0:
         raise ValueError(f"rollouts must be positive, got {rollouts}")
@@ -56,8 +61,10 @@ def run_rollouts(
     cfg = EnvCfg(batch, env_cfg.action_delay_s, env_cfg.nthread, env_cfg.noise, env_cfg.randomization)
     env = FallEnv(sc, cfg, seed)
     ctrl = make_controller(controller, batch, checkpoint)
-    working = HoldController(batch)  # stand-in working policy until the handover
+    working_ctrl = None if sc.handover == "start" else make_controller(working, batch)
     steps = env.horizon_steps
+    standup_steps = int(round(STANDUP_WITHIN_S / CONTROL_DT_S))
+    stood_up = np.zeros(rollouts, dtype=bool)
     peaks = {k: np.full(rollouts, np.nan) for k in METRIC_KEYS}
     final_mode = np.zeros(rollouts, dtype=np.int64)
     unstable_all = np.zeros(rollouts, dtype=bool)
@@ -78,21 +85,27 @@ def run_rollouts(
             k = min(batch, rollouts - start)
             obs = env.reset()
             ctrl.reset(np.arange(batch))
+            if working_ctrl is not None:
+                working_ctrl.reset(np.arange(batch))
             acc = MetricAccumulator(batch, steps, SUBSTEPS, PHYSICS_DT_S, env.sim.body_mass[:, env.sim.trunk_id].copy())
             bad = np.zeros(batch, dtype=bool)
-            for _ in range(steps):
+            standing_by = np.zeros(batch, dtype=bool)
+            for step in range(steps):
                 cmd = ctrl.act(obs)
-                if not env.active.all():
-                    cmd = mix_commands(env.active, cmd, working.act(obs))
+                if working_ctrl is not None and not env.active.all():
+                    cmd = mix_commands(env.active, cmd, working_ctrl.act(obs))
                 out = env.step(cmd)
                 r = out.record
                 acc.update(
                     kinematic_acc(r.base_acc_w),
                     non_foot_contact_force(r.contact_w, env.sim.non_foot_body_ids),
                     r.torque,
+                    out.active | env.active,  # from the handover step on (the ball's first contact)
                 )
                 bad |= out.unstable
                 obs = out.obs_history
+                if step < standup_steps:
+                    standing_by |= env.modes() == Mode.STANDING
             res = acc.result()
             sl = slice(start, start + k)
             ok = ~bad[:k]
@@ -101,12 +114,19 @@ def run_rollouts(
                 vals[~ok] = np.nan
                 peaks[key][sl] = vals
             final_mode[sl] = np.where(ok, env.modes()[:k], Mode.NONE)
+            stood_up[sl] = standing_by[:k]
             unstable_all[sl] = bad[:k]
             contact[sl] = res.contact_force_series_n[:k]
             torque[sl] = res.torque_series_nm[:k]
             progress.update(task, advance=k)
     wall = time.perf_counter() - t0
     summary = _summarize(controller, scenario, rollouts, seed, peaks, final_mode, unstable_all, wall)
+    if working_ctrl is not None:
+        summary["working_policy"] = working
+    if scenario == "standup":
+        ok = ~unstable_all
+        success = stood_up & (final_mode == Mode.STANDING)
+        summary["standing_success_fraction"] = float(success[ok].mean()) if ok.any() else 0.0
     return EvalResult(summary, peaks, final_mode, unstable_all, contact, torque, wall)
 
 

@@ -9,7 +9,6 @@ import mujoco
 import numpy as np
 
 from gyf.controllers.base import mix_commands
-from gyf.controllers.builtin import HoldController
 from gyf.controllers.registry import make_controller
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.scenarios import get_scenario
@@ -26,6 +25,7 @@ def render_rollout(
     env_cfg: EnvCfg = EnvCfg(),
     checkpoint: Path | None = None,
     strip: Path | None = None,
+    working: str = "standing",
 ) -> int:
     """Render one rollout at the control rate (50 fps) to ``out`` (mp4); returns the frame count.
 
@@ -34,7 +34,8 @@ def render_rollout(
     cfg = EnvCfg(1, env_cfg.action_delay_s, 1, env_cfg.noise, env_cfg.randomization)
     env = FallEnv(get_scenario(scenario), cfg, seed)
     ctrl = make_controller(controller, 1, checkpoint)
-    working = HoldController(1)
+    sc = get_scenario(scenario)
+    working_ctrl = None if sc.handover == "start" else make_controller(working, 1)
     obs = env.reset()
     model = env.sim.batch.get_model(0)
     data = mujoco.MjData(model)
@@ -42,7 +43,8 @@ def render_rollout(
     with mujoco.Renderer(model, height=height, width=width) as renderer:
         for _ in range(env.horizon_steps):
             cmd = ctrl.act(obs)
-            cmd = mix_commands(env.active, cmd, working.act(obs))
+            if working_ctrl is not None:
+                cmd = mix_commands(env.active, cmd, working_ctrl.act(obs))
             obs = env.step(cmd).obs_history
             env.sim.batch.get_data(0, data)
             mujoco.mj_forward(model, data)

@@ -20,7 +20,7 @@ from torch import nn
 from gyf.controllers.policy import load_actor
 from gyf.tasks.observations import OBS_HISTORY_DIM
 from gyf.robot import go1_constants as c
-from gyf.tasks.transition import ACTION_DEFAULT_RAD, ACTION_SCALE_RAD
+from gyf.tasks.actions import ACTION_DEFAULT_RAD, ACTION_SCALE_RAD
 
 
 class JointTargetPolicy(nn.Module):

@@ -155,6 +155,14 @@ class BatchSim:
         self.qpos[ids, a + 3 : a + 7] = (1.0, 0.0, 0.0, 0.0)
         self.qvel[ids, v : v + 6] = 0.0
 
+    def launch_ball(self, ids: np.ndarray, pos_w: np.ndarray, vel_w: np.ndarray) -> None:
+        """Put the ball at pos_w (k, 3) flying at vel_w (k, 3) in simulations ``ids``."""
+        a, v = self.ball_qpos_adr, self.ball_qvel_adr
+        self.qpos[ids, a : a + 3] = pos_w
+        self.qpos[ids, a + 3 : a + 7] = (1.0, 0.0, 0.0, 0.0)
+        self.qvel[ids, v : v + 3] = vel_w
+        self.qvel[ids, v + 3 : v + 6] = 0.0
+
     # --- gains ----------------------------------------------------------------
     def _apply_gains(self, ids: np.ndarray, kp_scale: np.ndarray) -> None:
         kp = self.kp[ids] * kp_scale[:, None]

@@ -23,7 +23,7 @@ from gyf.tasks.observations import (
     observation,
     projected_gravity,
 )
-from gyf.tasks.scenarios import Kinematics, Scenario
+from gyf.tasks.scenarios import Kinematics, Scenario, ball_launch, horizontal_dirs
 
 # A ball that has not touched the robot by then has missed it and is taken away.
 BALL_TIMEOUT_S = 1.0
@@ -69,11 +69,13 @@ class FallEnv:
         self.ball_gone = np.ones(self.n, dtype=bool)
         self.foot_contact = np.zeros((self.n, 4), dtype=bool)
         self.initial_q_target = np.zeros((self.n, 12))
+        self.ball_launch_step = np.zeros(self.n, dtype=np.int64)
         self.unstable_resets = 0
+        self.disturbance_step = int(round(scenario.working_s / CONTROL_DT_S))
 
     @property
     def horizon_steps(self) -> int:
-        return int(round(self.scenario.horizon_s / CONTROL_DT_S))
+        return int(round((self.scenario.working_s + self.scenario.horizon_s) / CONTROL_DT_S))
 
     def reset(self, ids: np.ndarray | None = None) -> np.ndarray:
         """Draw fresh starts for ``ids`` (all by default); returns the (n, 138) history."""
@@ -85,6 +87,7 @@ class FallEnv:
         self.step_count[ids] = 0
         self.active[ids] = self.scenario.handover == "start"
         self.ball_touched[ids] = False
+        self.ball_launch_step[ids] = 0
         if self.sim.has_ball:  # starts without a strike leave the ball parked
             v = self.sim.ball_qvel_adr
             self.ball_gone[ids] = ~np.any(st.qvel[:, v : v + 3] != 0.0, axis=1)
@@ -104,6 +107,10 @@ class FallEnv:
         rec = self.sim.step(cmd.q_target, cmd.kp_scale)
         was_active = self.active.copy()
         self.step_count += 1
+        if self.scenario.disturbance != "none":
+            due = np.flatnonzero(self.step_count == self.disturbance_step)
+            if due.size:
+                self._disturb(due)
         self.foot_contact = vec_norm(rec.contact_w[:, -1, self.sim.foot_body_ids]) > FOOT_CONTACT_THRESHOLD_N
         if self.sim.has_ball:
             self._update_ball(rec)
@@ -115,6 +122,21 @@ class FallEnv:
         obs = self._observe(np.arange(self.n))
         return EnvStep(self.history.push(obs), rec, was_active, unstable)
 
+    def _disturb(self, ids: np.ndarray) -> None:
+        """The scenario's disturbance after the working phase: a ball strike or a push towards +x."""
+        sc, s = self.scenario, self.sim
+        if sc.handover == "disturbance":
+            self.active[ids] = True
+        if sc.disturbance == "ball":
+            speed = self.rng.uniform(*sc.ball_speed_m_s, size=len(ids))
+            pos, vel = ball_launch(self.kin, s.qpos[ids], speed, horizontal_dirs(self.rng, len(ids)))
+            s.launch_ball(ids, pos, vel)
+            self.ball_gone[ids] = False
+            self.ball_touched[ids] = False
+            self.ball_launch_step[ids] = self.step_count[ids]
+        elif sc.disturbance == "push":
+            s.qvel[ids, 0] += self.rng.uniform(*sc.push_speed_m_s, size=len(ids))
+
     def _update_ball(self, rec: StepRecord) -> None:
         """Hand over at first contact; take the ball away once it has left the robot (or missed)."""
         in_contact = (vec_norm(rec.contact_w[:, :, self.sim.ball_body_id]) > 0).any(axis=1)
@@ -122,7 +144,7 @@ class FallEnv:
         self.ball_touched |= in_contact
         if self.scenario.handover == "ball_contact":
             self.active |= first
-        timeout = self.step_count * CONTROL_DT_S >= BALL_TIMEOUT_S
+        timeout = (self.step_count - self.ball_launch_step) * CONTROL_DT_S >= BALL_TIMEOUT_S
         remove = ~self.ball_gone & ((self.ball_touched & ~in_contact) | timeout)
         if remove.any():
             ids = np.flatnonzero(remove)

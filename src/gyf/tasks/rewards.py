@@ -14,7 +14,6 @@ import numpy as np
 
 from gyf.evaluation.metrics import kinematic_acc
 from gyf.sim.arrays import vec_norm
-from gyf.tasks.modes import Mode
 
 
 @dataclass
@@ -28,6 +27,8 @@ class RewardContext:
     body_mass_kg (n, B), prev_net_force_z (n, B): masses and last substep's vertical net force.
     torque (n, S, 12), action (n, 12), last_action (n, 12): joint torques and targets (rad).
     mode (n,): the classifier's stable mode after the step (values of ``Mode``).
+    goal_modes: the stable modes that count as the task's success.
+    ang_vel_b (n, 3): trunk angular velocity (body frame); foot_contact (n, 4) bool, FR FL RR RL.
     """
 
     q: np.ndarray
@@ -45,6 +46,9 @@ class RewardContext:
     action: np.ndarray
     last_action: np.ndarray
     mode: np.ndarray
+    goal_modes: tuple[int, ...]
+    ang_vel_b: np.ndarray
+    foot_contact: np.ndarray
     physics_dt_s: float
 
     def net_force_z(self) -> np.ndarray:
@@ -107,8 +111,26 @@ def smooth_action_rate(ctx: RewardContext) -> np.ndarray:
 
 
 def stable_mode_bonus(ctx: RewardContext) -> np.ndarray:
-    """1 where the robot is settled in the regular or the reversed mode (the evaluation's classifier)."""
-    return np.isin(ctx.mode, (Mode.REGULAR, Mode.REVERSED)).astype(float)
+    """1 where the robot is settled in one of the task's goal modes (the evaluation's classifier)."""
+    return np.isin(ctx.mode, ctx.goal_modes).astype(float)
+
+
+# --- balance: the working policy on its hind feet ------------------------------------
+
+
+def balance_angular_velocity(ctx: RewardContext) -> np.ndarray:
+    """||omega_b||^2 of the trunk (rad²/s²): wobbling and hopping."""
+    return (ctx.ang_vel_b**2).sum(axis=-1)
+
+
+def balance_front_feet_contact(ctx: RewardContext) -> np.ndarray:
+    """Number of front feet touching the ground (0-2)."""
+    return ctx.foot_contact[:, :2].sum(axis=-1).astype(float)
+
+
+def balance_hind_feet_air(ctx: RewardContext) -> np.ndarray:
+    """Number of hind feet off the ground (0-2): hopping instead of standing."""
+    return 2.0 - ctx.foot_contact[:, 2:].sum(axis=-1).astype(float)
 
 
 TERMS = {
@@ -123,5 +145,8 @@ TERMS = {
         smooth_torque,
         smooth_action_rate,
         stable_mode_bonus,
+        balance_angular_velocity,
+        balance_front_feet_contact,
+        balance_hind_feet_air,
     )
 }

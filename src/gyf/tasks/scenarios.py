@@ -18,11 +18,12 @@ import numpy as np
 from gyf.robot import go1_constants as c
 from gyf.robot.go1_model import STAGE_HEIGHT_M, SceneCfg, build_model
 from gyf.tasks.modes import REGULAR, REVERSED, STANDING, NominalState
-from gyf.tasks.observations import quat_rotate_inverse
 
 BALL_START_DISTANCE_M = 0.40  # horizontal distance of the ball centre from the robot's CoM at launch
 DROP_CLEARANCE_M = 0.10  # [PAPER] lowest point 0.1 m above the ground
 EVAL_HORIZON_S = 3.0
+STANDUP_HORIZON_S = 12.0
+WORKING_S = 1.0  # the working policy stands this long before the ball or the push
 
 
 @dataclass
@@ -107,9 +108,10 @@ class Kinematics:
         self._forward(qpos)
         return self.data.subtree_com[1].copy()
 
-    def hind_feet_mid(self, qpos: np.ndarray) -> np.ndarray:
+    def hind_feet_pos(self, qpos: np.ndarray) -> np.ndarray:
+        """World positions of the two hind feet (2, 3) at qpos (nq,)."""
         self._forward(qpos)
-        return self.data.xpos[self.hind_feet].mean(axis=0)
+        return self.data.xpos[self.hind_feet].copy()
 
 
 def _base_states(model: mujoco.MjModel, k: int, q: np.ndarray, quat: np.ndarray) -> InitialStates:
@@ -126,18 +128,27 @@ def _rest_on(kin: Kinematics, st: InitialStates, ground_z: float, clearance: flo
         st.qpos[i, 2] = ground_z + clearance - kin.lowest_point(st.qpos[i])
 
 
+def ball_launch(kin: Kinematics, qpos: np.ndarray, speed: np.ndarray, direction_w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Ball start (k, 3) BALL_START_DISTANCE_M from each robot's CoM and velocity (k, 3) flying at it.
+
+    qpos (k, nq) robot states, speed (k,) m/s, direction_w (k, 3) unit horizontal. The ball
+    is gravity-compensated, so it flies straight at the CoM.
+    """
+    com = np.stack([kin.robot_com(q) for q in qpos])
+    return com - direction_w * BALL_START_DISTANCE_M, direction_w * speed[:, None]
+
+
 def _launch_ball(kin: Kinematics, st: InitialStates, speed: np.ndarray, direction_w: np.ndarray) -> None:
-    """Ball centre BALL_START_DISTANCE_M from each robot's CoM, flying at it (gravity-compensated)."""
+    """Ball launched at each start's robot from BALL_START_DISTANCE_M away."""
     a = kin.model.joint("ball_free").qposadr[0]
     v = kin.model.joint("ball_free").dofadr[0]
-    for i in range(len(st.qpos)):
-        com = kin.robot_com(st.qpos[i])
-        st.qpos[i, a : a + 3] = com - direction_w[i] * BALL_START_DISTANCE_M
-        st.qpos[i, a + 3 : a + 7] = (1.0, 0.0, 0.0, 0.0)
-        st.qvel[i, v : v + 3] = direction_w[i] * speed[i]
+    pos, vel = ball_launch(kin, st.qpos, speed, direction_w)
+    st.qpos[:, a : a + 3] = pos
+    st.qpos[:, a + 3 : a + 7] = (1.0, 0.0, 0.0, 0.0)
+    st.qvel[:, v : v + 3] = vel
 
 
-def _horizontal_dirs(rng: np.random.Generator, k: int) -> np.ndarray:
+def horizontal_dirs(rng: np.random.Generator, k: int) -> np.ndarray:
     phi = rng.uniform(-np.pi, np.pi, size=k)
     return np.stack([np.cos(phi), np.sin(phi), np.zeros(k)], axis=1)
 
@@ -150,34 +161,35 @@ def _yawed(nominal: NominalState, yaw: np.ndarray) -> np.ndarray:
 
 
 def sample_stage(kin: Kinematics, rng: np.random.Generator, k: int) -> InitialStates:
-    """Standing on the hind feet at the stage edge (x = 0), tipping over it.
+    """On the hind feet at the edge (x = 0) of the 0.4 m stage, pushed over it after standing 1 s.
 
-    Random heading; the robot is tilted 0.1-0.3 rad towards the drop and turns
-    towards it at 0.5-1.5 rad/s about its hind feet, which stand 0-3 cm from the edge.
+    Standing pose with small joint and tilt noise, facing the drop or away from it
+    (heading 0 or pi, +-0.2 rad), so that both hind feet stand on the stage, the
+    nearer one 0-3 cm from the edge. The push (``Scenario.push_speed_m_s``) sends
+    the whole robot towards the drop (+x).
     """
-    yaw = rng.uniform(-np.pi, np.pi, size=k)
-    tilt = rng.uniform(0.1, 0.3, size=k)
-    quat = quat_mul(axis_angle_quat(np.array([0.0, 1.0, 0.0]), tilt), _yawed(STANDING, yaw))
-    st = _base_states(kin.model, k, STANDING.q, quat)
-    _rest_on(kin, st, STAGE_HEIGHT_M, 0.001)
-    omega_w = np.zeros((k, 3))
-    omega_w[:, 1] = rng.uniform(0.5, 1.5, size=k)
+    st = _near_standing(kin, rng, k, ground_z=STAGE_HEIGHT_M)
+    heading = rng.choice([0.0, np.pi], size=k) + rng.uniform(-0.2, 0.2, size=k)
+    turn = axis_angle_quat(np.array([0.0, 0.0, 1.0]), heading)
+    st.qpos[:, 3:7] = quat_mul(turn, st.qpos[:, 3:7])
     edge_gap = rng.uniform(0.0, 0.03, size=k)
     for i in range(k):
-        feet = kin.hind_feet_mid(st.qpos[i])
-        st.qpos[i, 0] += -edge_gap[i] - feet[0]
-        st.qpos[i, 1] -= feet[1]
-        pivot = kin.hind_feet_mid(st.qpos[i])
-        st.qvel[i, 0:3] = np.cross(omega_w[i], st.qpos[i, 0:3] - pivot)
-    st.qvel[:, 3:6] = quat_rotate_inverse(st.qpos[:, 3:7], omega_w)  # free joint: body frame
+        feet = kin.hind_feet_pos(st.qpos[i])
+        st.qpos[i, 0] += -edge_gap[i] - feet[:, 0].max()
+        st.qpos[i, 1] -= feet[:, 1].mean()
+    _rest_on(kin, st, STAGE_HEIGHT_M, 0.001)
     return st
 
 
 def sample_ball(kin: Kinematics, rng: np.random.Generator, k: int) -> InitialStates:
-    """Standing on the hind feet; a 10 kg ball at 1-5 m/s from a random horizontal direction."""
-    st = _base_states(kin.model, k, STANDING.q, _yawed(STANDING, rng.uniform(-np.pi, np.pi, size=k)))
-    _rest_on(kin, st, 0.0, 0.001)
-    _launch_ball(kin, st, rng.uniform(1.0, 5.0, size=k), _horizontal_dirs(rng, k))
+    """On the hind feet; after standing 1 s, a 10 kg ball at 1-5 m/s from a random horizontal direction."""
+    return _near_standing(kin, rng, k, ground_z=0.0)
+
+
+def _near_standing(kin: Kinematics, rng: np.random.Generator, k: int, ground_z: float) -> InitialStates:
+    """Standing pose, random heading, tilt <= 0.05 rad, joints +-0.05 rad, 1 mm above the ground."""
+    st = _near_mode(kin, rng, k, STANDING, ball=False, max_tilt_rad=0.05, joint_noise_rad=0.05, clearance_m=0.001)
+    _rest_on(kin, st, ground_z, 0.001)
     return st
 
 
@@ -203,14 +215,25 @@ def sample_train_air(kin: Kinematics, rng: np.random.Generator, k: int) -> Initi
     return st
 
 
-def _near_mode(kin: Kinematics, rng: np.random.Generator, k: int, nominal: NominalState, ball: bool) -> InitialStates:
+def _near_mode(
+    kin: Kinematics,
+    rng: np.random.Generator,
+    k: int,
+    nominal: NominalState,
+    ball: bool,
+    max_tilt_rad: float = 0.3,
+    joint_noise_rad: float = 0.2,
+    clearance_m: float = 0.01,
+) -> InitialStates:
+    """Nominal pose with random heading, tilt and joint offsets, resting just above the ground."""
     yaw = rng.uniform(-np.pi, np.pi, size=k)
-    tilt_axis = _horizontal_dirs(rng, k)
-    tilt = rng.uniform(0.0, 0.3, size=k)
+    tilt_axis = horizontal_dirs(rng, k)
+    tilt = rng.uniform(0.0, max_tilt_rad, size=k)
     quat = quat_mul(axis_angle_quat(tilt_axis, tilt), _yawed(nominal, yaw))
-    q = np.clip(nominal.q + rng.uniform(-0.2, 0.2, size=(k, 12)), c.JOINT_LOWER_RAD, c.JOINT_UPPER_RAD)
+    noise = rng.uniform(-joint_noise_rad, joint_noise_rad, size=(k, 12))
+    q = np.clip(nominal.q + noise, c.JOINT_LOWER_RAD, c.JOINT_UPPER_RAD)
     st = _base_states(kin.model, k, q, quat)
-    _rest_on(kin, st, 0.0, 0.01)
+    _rest_on(kin, st, 0.0, clearance_m)
     if ball:
         # From the side: along the robot's lateral axis, signed speed in -5..5 m/s.
         side_w = np.stack([-np.sin(yaw), np.cos(yaw), np.zeros(k)], axis=1)
@@ -229,39 +252,89 @@ def sample_train_reversed(kin, rng, k):
     return _near_mode(kin, rng, k, REVERSED, ball=True)
 
 
-def _mixture(kin, rng, k, ball: bool) -> InitialStates:
-    """Half in the air, a quarter near each flat mode (paper, "Training setup")."""
-    kind = rng.choice(3, size=k, p=[0.5, 0.25, 0.25])
-    parts = [
-        (kind == 0, lambda m: sample_train_air(kin, rng, m)),
-        (kind == 1, lambda m: _near_mode(kin, rng, m, REGULAR, ball=ball)),
-        (kind == 2, lambda m: _near_mode(kin, rng, m, REVERSED, ball=ball)),
-    ]
+def _mixture(kin, rng, k, parts: list[tuple[float, Callable[[int], InitialStates]]]) -> InitialStates:
+    """k starts, each drawn from one of ``parts`` (probability, sampler of m starts)."""
+    kind = rng.choice(len(parts), size=k, p=[p for p, _ in parts])
     out = _base_states(kin.model, k, REGULAR.q, np.tile(REGULAR.quat_wxyz, (k, 1)))
-    for mask, draw in parts:
+    for i, (_, draw) in enumerate(parts):
+        mask = kind == i
         if mask.any():
             st = draw(int(mask.sum()))
             out.qpos[mask], out.qvel[mask], out.q_target[mask] = st.qpos, st.qvel, st.q_target
     return out
 
 
+def _transition_mix(kin, rng, k, ball: bool) -> InitialStates:
+    """Half in the air, a quarter near each flat mode (paper, "Training setup")."""
+    return _mixture(
+        kin,
+        rng,
+        k,
+        [
+            (0.5, lambda m: sample_train_air(kin, rng, m)),
+            (0.25, lambda m: _near_mode(kin, rng, m, REGULAR, ball=ball)),
+            (0.25, lambda m: _near_mode(kin, rng, m, REVERSED, ball=ball)),
+        ],
+    )
+
+
 def sample_train(kin, rng, k):
     """The transition controller's training mix: half in the air, a quarter near each flat mode with ball strikes."""
-    return _mixture(kin, rng, k, ball=True)
+    return _transition_mix(kin, rng, k, ball=True)
 
 
 def sample_train_noball(kin, rng, k):
     """The ablation's training mix: the same starts, no ball strikes near the modes."""
-    return _mixture(kin, rng, k, ball=False)
+    return _transition_mix(kin, rng, k, ball=False)
+
+
+def sample_standup(kin, rng, k):
+    """Near the regular mode (tilt <= 0.15 rad, joints +-0.1 rad), undisturbed: the working policy's rise."""
+    return _near_mode(kin, rng, k, REGULAR, ball=False, max_tilt_rad=0.15, joint_noise_rad=0.1)
+
+
+def sample_near_standing(kin, rng, k):
+    """Already on the hind feet (tilt <= 0.1 rad, joints +-0.1 rad): the working policy's balance."""
+    return _near_mode(kin, rng, k, STANDING, ball=False, max_tilt_rad=0.1, joint_noise_rad=0.1, clearance_m=0.001)
+
+
+def sample_train_standing(kin, rng, k):
+    """The working policy's training mix: 3/4 rising from near the regular mode, 1/4 balancing from upright."""
+    return _mixture(
+        kin, rng, k, [(0.75, lambda m: sample_standup(kin, rng, m)), (0.25, lambda m: sample_near_standing(kin, rng, m))]
+    )
+
+
+def sample_reversed(kin, rng, k):
+    """Near the reversed mode (tilt <= 0.3 rad, joints +-0.2 rad), at rest: where recovery starts."""
+    return _near_mode(kin, rng, k, REVERSED, ball=False)
+
+
+def sample_train_recovery(kin, rng, k):
+    """The recovery controller's starts: near the reversed mode, wider (tilt <= 0.5 rad, joints +-0.3 rad)."""
+    return _near_mode(kin, rng, k, REVERSED, ball=False, max_tilt_rad=0.5, joint_noise_rad=0.3)
 
 
 @dataclass(frozen=True)
 class Scenario:
+    """A start distribution plus what happens after it.
+
+    For ``working_s`` the working policy drives; then the disturbance (a ball
+    launched at the robot, or a push) comes, and ``horizon_s`` more seconds are
+    simulated. The controller under test takes over at ``handover``: at the start,
+    at the disturbance, or at the ball's first contact. Metrics cover the steps
+    from the handover on.
+    """
+
     name: str
     sample: Callable[[Kinematics, np.random.Generator, int], InitialStates]
     scene: SceneCfg
-    handover: Literal["start", "ball_contact"] = "start"
+    handover: Literal["start", "disturbance", "ball_contact"] = "start"
     horizon_s: float = EVAL_HORIZON_S
+    working_s: float = 0.0
+    disturbance: Literal["none", "ball", "push"] = "none"
+    ball_speed_m_s: tuple[float, float] = (1.0, 5.0)
+    push_speed_m_s: tuple[float, float] = (0.5, 1.5)
 
     @property
     def description(self) -> str:
@@ -272,14 +345,22 @@ _BALL = SceneCfg(ball=True)
 SCENARIOS: dict[str, Scenario] = {
     s.name: s
     for s in (
-        Scenario("stage", sample_stage, SceneCfg(stage=True)),
-        Scenario("ball", sample_ball, _BALL, handover="ball_contact"),
+        Scenario("stage", sample_stage, SceneCfg(stage=True), "disturbance", working_s=WORKING_S, disturbance="push"),
+        Scenario("ball", sample_ball, _BALL, "ball_contact", working_s=WORKING_S, disturbance="ball"),
+        # The paper's fixed-speed ball (contact-force curves, ablation).
+        Scenario(
+            "ball3", sample_ball, _BALL, "ball_contact", working_s=WORKING_S, disturbance="ball", ball_speed_m_s=(3.0, 3.0)
+        ),
         Scenario("drop", sample_drop, SceneCfg()),
         Scenario("train_air", sample_train_air, _BALL),
         Scenario("train_regular", sample_train_regular, _BALL),
         Scenario("train_reversed", sample_train_reversed, _BALL),
         Scenario("train", sample_train, _BALL),
         Scenario("train_noball", sample_train_noball, _BALL),
+        Scenario("standup", sample_standup, SceneCfg(), horizon_s=STANDUP_HORIZON_S),
+        Scenario("train_standing", sample_train_standing, SceneCfg()),
+        Scenario("reversed", sample_reversed, SceneCfg()),
+        Scenario("train_recovery", sample_train_recovery, SceneCfg()),
     )
 }
 EVAL_SCENARIOS = ("stage", "ball", "drop")

@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from gyf.tasks.recovery import RecoveryTaskCfg
+from gyf.tasks.standing import StandingTaskCfg
 from gyf.tasks.transition import TransitionTaskCfg
 
 
@@ -37,7 +39,7 @@ class PolicyCfg:
 
 @dataclass(frozen=True)
 class TrainCfg:
-    """``gyf train TASK``: PPO on one of gyf's tasks."""
+    """``gyf train transition``: PPO on the transition controller's task."""
 
     task: TransitionTaskCfg = field(default_factory=TransitionTaskCfg)
     ppo: PPOCfg = field(default_factory=PPOCfg)
@@ -51,6 +53,31 @@ class TrainCfg:
     log_dir: Path = Path("runs/train/transition")
     resume: Path | None = None
     """Checkpoint to continue from (its config is the default for every other flag)."""
+    init_from: Path | None = None
+    """Start a new run from this checkpoint's (or policy file's) weights: fine-tuning, iteration 0."""
+    init_std: float | None = None
+    """With --init-from: reset the action noise to this std (default: keep the checkpoint's)."""
+
+
+@dataclass(frozen=True)
+class StandingTrainCfg(TrainCfg):
+    """``gyf train standing``: PPO on the working policy's task (stand on the hind feet)."""
+
+    task: StandingTaskCfg = field(default_factory=StandingTaskCfg)
+    max_iterations: int = 1000
+    log_dir: Path = Path("runs/train/standing")
+
+
+@dataclass(frozen=True)
+class RecoveryTrainCfg(TrainCfg):
+    """``gyf train recovery``: PPO on the recovery controller's task (reversed -> regular)."""
+
+    task: RecoveryTaskCfg = field(default_factory=RecoveryTaskCfg)
+    max_iterations: int = 500
+    log_dir: Path = Path("runs/train/recovery")
+
+
+TRAIN_CFGS: dict[str, type[TrainCfg]] = {"transition": TrainCfg, "standing": StandingTrainCfg, "recovery": RecoveryTrainCfg}
 
 
 def rsl_rl_cfg(cfg: TrainCfg) -> dict:

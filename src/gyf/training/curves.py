@@ -13,7 +13,7 @@ import numpy as np  # noqa: E402
 
 PANELS = (
     ("mean_step_reward", "mean step reward"),
-    ("stable_mode_fraction", "episodes ending in regular/reversed"),
+    ("success_fraction", "episodes ending in a goal mode"),
     ("peak_contact_force_n", "peak non-foot contact force [N]"),
     ("peak_base_net_force_n", "peak base net force [N]"),
 )

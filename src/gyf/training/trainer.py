@@ -25,11 +25,31 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rsl_rl.algorithms import PPO
 from torch.utils.tensorboard import SummaryWriter
 
-from gyf.tasks.transition import TransitionTask
+from gyf.tasks.recovery import RecoveryTask, RecoveryTaskCfg
+from gyf.tasks.rl_task import RLTask
+from gyf.tasks.standing import StandingTask, StandingTaskCfg
+from gyf.tasks.transition import TransitionTask, TransitionTaskCfg
 from gyf.training.config import TrainCfg, rsl_rl_cfg
 from gyf.training.vec_env import GyfVecEnv
 
 CHECKPOINT_LATEST = "model_latest.pt"
+CURVE_COLUMNS = (
+    "iteration", "env_steps", "wall_s", "samples_per_s", "collect_s", "update_s", "mean_step_reward",
+    "success_fraction", "regular_fraction", "reversed_fraction", "standing_fraction", "peak_contact_force_n",
+    "peak_base_jerk_m_s3", "peak_base_net_force_n", "learning_rate", "action_std",
+)  # fmt: skip
+EPISODE_COLUMNS = CURVE_COLUMNS[7:14]
+
+
+def make_task(cfg: TrainCfg, seed: int) -> RLTask:
+    """The task a config's ``task`` field describes."""
+    if isinstance(cfg.task, StandingTaskCfg):
+        return StandingTask(cfg.task, seed)
+    if isinstance(cfg.task, RecoveryTaskCfg):
+        return RecoveryTask(cfg.task, seed)
+    if isinstance(cfg.task, TransitionTaskCfg):
+        return TransitionTask(cfg.task, seed)
+    raise TypeError(f"no task for config {type(cfg.task).__name__}")
 
 
 @dataclass
@@ -49,7 +69,7 @@ def cfg_to_dict(cfg: TrainCfg) -> dict:
 def build(cfg: TrainCfg, seed_offset: int = 0) -> tuple[GyfVecEnv, PPO]:
     torch.set_num_threads(cfg.torch_threads)
     torch.manual_seed(cfg.seed + seed_offset)
-    task = TransitionTask(cfg.task, seed=cfg.seed + seed_offset)
+    task = make_task(cfg, seed=cfg.seed + seed_offset)
     env = GyfVecEnv(task, cfg_to_dict(cfg))
     with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints both networks
         alg = PPO.construct_algorithm(env.get_observations(), env, rsl_rl_cfg(cfg), "cpu")
@@ -71,6 +91,15 @@ def save_checkpoint(path: Path, alg: PPO, cfg: TrainCfg, iteration: int, env_ste
     tmp.replace(path)  # never leave a half-written checkpoint behind
 
 
+def init_weights(alg: PPO, path: Path, init_std: float | None) -> None:
+    """Actor and critic weights (with normalizers) of another run's checkpoint; optimizer and iteration fresh."""
+    loaded = torch.load(path, weights_only=False, map_location="cpu")
+    alg.load(loaded, {"actor": True, "critic": True}, strict=True)
+    if init_std is not None:
+        with torch.no_grad():
+            alg.get_policy().distribution.std_param.fill_(init_std)
+
+
 def train(cfg: TrainCfg, show_progress: bool = True) -> TrainReport:
     log_dir = Path(cfg.log_dir)
     log_dir.mkdir(parents=True, exist_ok=True)
@@ -83,16 +112,14 @@ def train(cfg: TrainCfg, show_progress: bool = True) -> TrainReport:
     env, alg = build(cfg, seed_offset=start_it)
     if loaded is not None:
         alg.load(loaded, None, strict=True)
+    elif cfg.init_from is not None:
+        init_weights(alg, Path(cfg.init_from), cfg.init_std)
     (log_dir / "config.json").write_text(json.dumps(cfg_to_dict(cfg), indent=2) + "\n")
     writer = SummaryWriter(log_dir=str(log_dir), flush_secs=30)
     curve = open(log_dir / "progress.csv", "a", newline="")
     curve_writer = csv.writer(curve)
     if curve.tell() == 0:
-        curve_writer.writerow(
-            ["iteration", "env_steps", "wall_s", "samples_per_s", "collect_s", "update_s", "mean_step_reward",
-             "stable_mode_fraction", "reversed_mode_fraction", "peak_contact_force_n", "peak_base_jerk_m_s3",
-             "peak_base_net_force_n", "learning_rate", "action_std"]
-        )
+        curve_writer.writerow(CURVE_COLUMNS)
     batch = cfg.num_steps_per_env * env.num_envs
     collect_total = update_total = 0.0
     seg_start = time.perf_counter()
@@ -156,17 +183,15 @@ def train(cfg: TrainCfg, show_progress: bool = True) -> TrainReport:
             curve_writer.writerow(
                 [it, env_steps, f"{wall:.1f}", f"{batch / (t2 - t0):.0f}", f"{t1 - t0:.3f}", f"{t2 - t1:.3f}",
                  f"{step_reward:.5f}"]
-                + [f"{means.get('Episode/' + k, float('nan')):.4f}" for k in
-                   ("stable_mode_fraction", "reversed_mode_fraction", "peak_contact_force_n",
-                    "peak_base_jerk_m_s3", "peak_base_net_force_n")]
+                + [f"{means.get('Episode/' + k, float('nan')):.4f}" for k in EPISODE_COLUMNS]
                 + [f"{alg.learning_rate:.2e}", f"{std:.3f}"]
             )
             curve.flush()
-            stable = means.get("Episode/stable_mode_fraction", float("nan"))
+            success = means.get("Episode/success_fraction", float("nan"))
             progress.update(
                 bar,
                 completed=it,
-                status=f"{batch / (t2 - t0):,.0f} samples/s  reward {step_reward:+.3f}  stable {stable:.2f}  "
+                status=f"{batch / (t2 - t0):,.0f} samples/s  reward {step_reward:+.3f}  success {success:.2f}  "
                 f"lr {alg.learning_rate:.1e}",
             )
             now = time.perf_counter()
