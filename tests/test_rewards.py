@@ -14,6 +14,7 @@ from gyf.tasks.rewards import (
     smooth_action_rate,
     smooth_torque,
     stable_mode_bonus,
+    transition_gravity_angle,
     transition_gravity_distance,
     transition_height_distance,
     transition_joint_distance,
@@ -64,6 +65,12 @@ def test_upside_down_robot_is_distance_2_from_regular_gravity():
     q = REGULAR.q.copy()
     q[:3] += [0.3, 0.0, 0.4]
     assert transition_joint_distance(ctx(q=q[None]))[0] == pytest.approx(0.5)
+
+
+def test_gravity_angle_is_linear_in_the_roll_even_upside_down():
+    for roll in (0.0, 0.3, np.pi / 2, np.pi - 0.1, np.pi):
+        g = np.array([[0.0, np.sin(roll), -np.cos(roll)]])
+        assert transition_gravity_angle(ctx(gravity_b=g))[0] == pytest.approx(roll, abs=1e-6)
 
 
 def test_body_pressing_on_ground_gives_its_vertical_contact_force():

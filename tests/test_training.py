@@ -12,12 +12,16 @@ import torch
 from gyf.controllers.policy import load_actor
 from gyf.errors import PolicyLoadError
 from gyf.runtime.export import export_onnx
-from gyf.tasks.modes import REGULAR, REVERSED
+from gyf.controllers.policy import shipped_policy_path
+from gyf.tasks.modes import REGULAR, REVERSED, STANDING
+from gyf.tasks.recovery import RecoveryTask, RecoveryTaskCfg
+from gyf.tasks.scenarios import Kinematics, get_scenario, sample_near_standing
+from gyf.tasks.standing import StandingTask, StandingTaskCfg
 from gyf.robot import go1_constants as c
-from gyf.tasks.actions import action_to_joint_targets
+from gyf.tasks.actions import ACTION_DEFAULT_RAD, ACTION_SCALE_RAD, action_to_joint_targets
 from gyf.tasks.transition import TransitionTask, TransitionTaskCfg
-from gyf.training.config import TrainCfg
-from gyf.training.trainer import train
+from gyf.training.config import RecoveryTrainCfg, TrainCfg
+from gyf.training.trainer import build, init_weights, train
 
 TINY = TrainCfg(task=TransitionTaskCfg(num_envs=8, episode_s=0.2), num_steps_per_env=6, max_iterations=2)
 
@@ -147,3 +151,67 @@ def test_sigterm_saves_a_checkpoint_and_exits_cleanly(tmp_path):
     rows = len(progress.read_text().strip().splitlines()) - 1
     assert state["iter"] == rows >= 2
     assert "checkpoint" in out
+
+
+def test_init_from_copies_the_weights_restarts_the_count_and_resets_the_std(trained, tmp_path):
+    _, report = trained
+    cfg = RecoveryTrainCfg(
+        task=RecoveryTaskCfg(num_envs=8, episode_s=0.2), num_steps_per_env=6, max_iterations=1,
+        log_dir=tmp_path, init_from=report.checkpoint, init_std=0.35,
+    )
+    env, alg = build(cfg)
+    init_weights(alg, report.checkpoint, 0.35)
+    source = torch.load(report.checkpoint, weights_only=False)["actor_state_dict"]
+    got = alg.get_policy().state_dict()
+    torch.testing.assert_close(got["mlp.0.weight"], source["mlp.0.weight"])
+    torch.testing.assert_close(got["obs_normalizer._mean"], source["obs_normalizer._mean"])
+    assert torch.allclose(got["distribution.std_param"], torch.full((12,), 0.35))
+    r = train(cfg, show_progress=False)
+    assert r.iterations == 1 and r.env_steps == 6 * 8  # a new run, not a continuation
+
+
+@pytest.mark.parametrize(
+    "task_cfg,task_cls,target",
+    [(StandingTaskCfg, StandingTask, STANDING), (RecoveryTaskCfg, RecoveryTask, REGULAR)],
+)
+def test_standing_and_recovery_tasks_pull_towards_their_mode(task_cfg, task_cls, target):
+    task = task_cls(task_cfg(num_envs=2, nthread=1), seed=0)
+    obs, priv = task.reset()
+    assert obs.shape == (2, 138) and priv.shape == (2, 16)
+    np.testing.assert_allclose(task._nominal_q[task.target_index()], np.tile(target.q, (2, 1)))
+    step = task.step(np.zeros((2, 12)))
+    assert np.isfinite(step.reward).all()
+    assert "Reward/stable_mode_bonus" not in step.log or step.log["Reward/stable_mode_bonus"] >= 0
+
+
+def test_standing_task_rewards_standing_over_lying():
+    """Placed in the standing pose the robot earns more than in the regular pose (same step)."""
+    task = StandingTask(StandingTaskCfg(num_envs=2, nthread=1, noise=False, randomize=False), seed=0)
+    task.reset()
+    kin = Kinematics(get_scenario("standup").scene)
+    st_up = get_scenario("standup").sample(kin, np.random.default_rng(0), 1)
+    st_stand = sample_near_standing(kin, np.random.default_rng(0), 1)
+    qpos = np.concatenate([st_up.qpos, st_stand.qpos])
+    qvel = np.zeros((2, task.env.sim.qvel.shape[1]))
+    q_target = np.concatenate([st_up.q_target, st_stand.q_target])
+    task.env.sim.set_state(np.arange(2), qpos, qvel, q_target)
+    u = (q_target - ACTION_DEFAULT_RAD) / ACTION_SCALE_RAD  # hold each start pose
+    step = task.step(u)
+    assert step.reward[1] > step.reward[0]
+
+
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["train", "recovery", "--init-from", "/no/such.pt"], "checkpoint '/no/such.pt' not found"),
+        (["train", "standing", "--init-std", "-1"], "--init-std must be positive"),
+    ],
+)
+def test_fine_tuning_bad_inputs(args, needle):
+    code, lines = run_cli(*args)
+    assert code == 2 and len(lines) == 1 and needle in lines[0], lines
+
+
+def test_init_from_a_policy_file_is_rejected():
+    code, lines = run_cli("train", "recovery", "--init-from", str(shipped_policy_path("transition")))
+    assert code == 2 and len(lines) == 1 and "not a training checkpoint" in lines[0], lines

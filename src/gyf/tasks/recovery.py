@@ -19,9 +19,12 @@ from gyf.tasks.rl_task import RLTask, TaskCfg
 class RecoveryRewardScales:
     """Weight of each reward term (per second: the step reward is sum_i w_i term_i dt)."""
 
-    transition_joint_distance: float = -0.5
-    transition_height_distance: float = -4.0
-    transition_gravity_distance: float = -2.0
+    # The angle, not ||g - g_m||: on its back the distance is flat (2 - roll²/4), the angle
+    # falls linearly with the roll. The joint and height terms are light because turning
+    # over means first leaving the reversed pose and height.
+    transition_gravity_angle: float = -1.0
+    transition_joint_distance: float = -0.2
+    transition_height_distance: float = -1.0
     safety_contact_force_z: float = -3.0e-3
     safety_net_force_z: float = -1.5e-3
     safety_yank_z: float = -1.5e-5

@@ -74,6 +74,12 @@ def transition_gravity_distance(ctx: RewardContext) -> np.ndarray:
     return vec_norm(ctx.gravity_b - ctx.target_gravity_b)
 
 
+def transition_gravity_angle(ctx: RewardContext) -> np.ndarray:
+    """Angle between g and g_m (rad): unlike ||g - g_m|| it does not flatten out upside down."""
+    cos = (ctx.gravity_b * ctx.target_gravity_b).sum(axis=-1) / (vec_norm(ctx.gravity_b) * vec_norm(ctx.target_gravity_b))
+    return np.arccos(np.clip(cos, -1.0, 1.0))
+
+
 # --- safety: vertical impacts on the rigid bodies except the feet ---------------------
 
 
@@ -139,6 +145,7 @@ TERMS = {
         transition_joint_distance,
         transition_height_distance,
         transition_gravity_distance,
+        transition_gravity_angle,
         safety_contact_force_z,
         safety_net_force_z,
         safety_yank_z,
