@@ -7,7 +7,7 @@ import pytest
 from gyf.tasks.observations import projected_gravity
 from gyf.controllers.base import PDCommand
 from gyf.tasks.fall_env import EnvCfg, FallEnv
-from gyf.tasks.scenarios import SCENARIOS, Kinematics, get_scenario
+from gyf.tasks.scenarios import SCENARIOS, Kinematics, get_scenario, sample_rising, sample_rolling
 
 
 def contacts_with_ground(kin, qpos, dz=0.0):
@@ -114,3 +114,18 @@ def test_every_scenario_samples_finite_states(name):
     st = sc.sample(Kinematics(sc.scene), np.random.default_rng(5), 8)
     assert np.isfinite(st.qpos).all() and np.isfinite(st.qvel).all()
     np.testing.assert_allclose(np.linalg.norm(st.qpos[:, 3:7], axis=1), 1.0)
+
+
+def test_rising_and_rolling_starts_span_the_path_between_modes():
+    kin = Kinematics(get_scenario("standup").scene)
+    up = sample_rising(kin, np.random.default_rng(6), 200)
+    g = projected_gravity(up.qpos[:, 3:7])
+    # Pitched nose-up 0-90 deg: g moves from -z (regular) to -x (standing), never sideways.
+    assert (g[:, 0] <= 1e-9).all() and (g[:, 2] <= 1e-9).all() and np.abs(g[:, 1]).max() < 1e-9
+    assert g[:, 0].min() < -0.95 and g[:, 2].min() < -0.95
+    over = sample_rolling(kin, np.random.default_rng(7), 200)
+    gz = projected_gravity(over.qpos[:, 3:7])[:, 2]
+    assert gz.max() > 0.95 and gz.min() < -0.4 and gz.min() >= np.cos(2 * np.pi / 3) - 1e-9
+    for st in (up, over):
+        for qpos in st.qpos[:10]:
+            assert contacts_with_ground(kin, qpos) == 0 and contacts_with_ground(kin, qpos, -0.0015) > 0

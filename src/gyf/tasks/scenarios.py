@@ -24,6 +24,13 @@ DROP_CLEARANCE_M = 0.10  # [PAPER] lowest point 0.1 m above the ground
 EVAL_HORIZON_S = 3.0
 STANDUP_HORIZON_S = 12.0
 WORKING_S = 1.0  # the working policy stands this long before the ball or the push
+# Planner data (paper, "Data collection"): the working policy rises (the standing task counts a
+# rise within 2 s as a success) and then stands 2 s before the ball; 6 s more leave time for the
+# fall, settling and the recovery. A fifth of the rollouts get no ball, so standing is not
+# always followed by a fall.
+PLANNER_WORKING_S = 4.0
+PLANNER_HORIZON_S = 6.0
+PLANNER_BALL_PROBABILITY = 0.8
 
 
 @dataclass
@@ -298,10 +305,33 @@ def sample_near_standing(kin, rng, k):
     return _near_mode(kin, rng, k, STANDING, ball=False, max_tilt_rad=0.1, joint_noise_rad=0.1, clearance_m=0.001)
 
 
+def sample_rising(kin, rng, k):
+    """Part-way up: pitched nose-up by 0-90 deg, joints the same fraction of the way from regular to standing.
+
+    Resting on the ground (lowest point 1 mm up), at rest, random heading. These starts spread
+    the working policy's training over the whole rise instead of only its two ends.
+    """
+    frac = rng.uniform(0.0, 1.0, size=k)
+    yaw = rng.uniform(-np.pi, np.pi, size=k)
+    pitch = axis_angle_quat(np.array([0.0, 1.0, 0.0]), -frac * np.pi / 2)
+    quat = quat_mul(axis_angle_quat(np.array([0.0, 0.0, 1.0]), yaw), pitch)
+    q = REGULAR.q + frac[:, None] * (STANDING.q - REGULAR.q) + rng.uniform(-0.1, 0.1, size=(k, 12))
+    st = _base_states(kin.model, k, np.clip(q, c.JOINT_LOWER_RAD, c.JOINT_UPPER_RAD), quat)
+    _rest_on(kin, st, 0.0, 0.001)
+    return st
+
+
 def sample_train_standing(kin, rng, k):
-    """The working policy's training mix: 3/4 rising from near the regular mode, 1/4 balancing from upright."""
+    """The working policy's training mix: 1/2 near the regular mode, 1/4 part-way up, 1/4 already standing."""
     return _mixture(
-        kin, rng, k, [(0.75, lambda m: sample_standup(kin, rng, m)), (0.25, lambda m: sample_near_standing(kin, rng, m))]
+        kin,
+        rng,
+        k,
+        [
+            (0.5, lambda m: sample_standup(kin, rng, m)),
+            (0.25, lambda m: sample_rising(kin, rng, m)),
+            (0.25, lambda m: sample_near_standing(kin, rng, m)),
+        ],
     )
 
 
@@ -310,9 +340,36 @@ def sample_reversed(kin, rng, k):
     return _near_mode(kin, rng, k, REVERSED, ball=False)
 
 
+def sample_rolling(kin, rng, k):
+    """Part-way over: the reversed pose (joints +-0.3 rad) rolled 0-120 deg to either side, at rest on the ground.
+
+    Spreads the recovery controller's training over the roll from the back towards the belly.
+    """
+    yaw = rng.uniform(-np.pi, np.pi, size=k)
+    roll = np.pi - rng.choice([-1.0, 1.0], size=k) * rng.uniform(0.0, 2 * np.pi / 3, size=k)
+    quat = quat_mul(axis_angle_quat(np.array([0.0, 0.0, 1.0]), yaw), axis_angle_quat(np.array([1.0, 0.0, 0.0]), roll))
+    q = np.clip(REVERSED.q + rng.uniform(-0.3, 0.3, size=(k, 12)), c.JOINT_LOWER_RAD, c.JOINT_UPPER_RAD)
+    st = _base_states(kin.model, k, q, quat)
+    _rest_on(kin, st, 0.0, 0.001)
+    return st
+
+
 def sample_train_recovery(kin, rng, k):
-    """The recovery controller's starts: near the reversed mode, wider (tilt <= 0.5 rad, joints +-0.3 rad)."""
-    return _near_mode(kin, rng, k, REVERSED, ball=False, max_tilt_rad=0.5, joint_noise_rad=0.3)
+    """The recovery controller's starts: 1/2 near the reversed mode (tilt <= 0.5 rad, joints +-0.3 rad), 1/2 part-way over."""
+    return _mixture(
+        kin,
+        rng,
+        k,
+        [
+            (0.5, lambda m: _near_mode(kin, rng, m, REVERSED, ball=False, max_tilt_rad=0.5, joint_noise_rad=0.3)),
+            (0.5, lambda m: sample_rolling(kin, rng, m)),
+        ],
+    )
+
+
+def sample_planner(kin, rng, k):
+    """Planner data: near the regular mode as ``standup``; the working policy rises, then the ball may come."""
+    return sample_standup(kin, rng, k)
 
 
 @dataclass(frozen=True)
@@ -323,7 +380,8 @@ class Scenario:
     launched at the robot, or a push) comes, and ``horizon_s`` more seconds are
     simulated. The controller under test takes over at ``handover``: at the start,
     at the disturbance, or at the ball's first contact. Metrics cover the steps
-    from the handover on.
+    from the handover on. ``disturbance_probability`` is the share of rollouts the
+    disturbance reaches (the others keep standing; the handover still happens).
     """
 
     name: str
@@ -335,6 +393,7 @@ class Scenario:
     disturbance: Literal["none", "ball", "push"] = "none"
     ball_speed_m_s: tuple[float, float] = (1.0, 5.0)
     push_speed_m_s: tuple[float, float] = (0.5, 1.5)
+    disturbance_probability: float = 1.0
 
     @property
     def description(self) -> str:
@@ -359,6 +418,10 @@ SCENARIOS: dict[str, Scenario] = {
         Scenario("train_noball", sample_train_noball, _BALL),
         Scenario("standup", sample_standup, SceneCfg(), horizon_s=STANDUP_HORIZON_S),
         Scenario("train_standing", sample_train_standing, SceneCfg()),
+        Scenario(
+            "planner", sample_planner, _BALL, horizon_s=PLANNER_HORIZON_S, working_s=PLANNER_WORKING_S,
+            disturbance="ball", disturbance_probability=PLANNER_BALL_PROBABILITY,
+        ),
         Scenario("reversed", sample_reversed, SceneCfg()),
         Scenario("train_recovery", sample_train_recovery, SceneCfg()),
     )
