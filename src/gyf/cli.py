@@ -12,6 +12,7 @@ import dataclasses
 import io
 import json
 import re
+import shlex
 import sys
 import tomllib
 from dataclasses import dataclass
@@ -284,6 +285,33 @@ def run_train(cfg) -> None:
     )
 
 
+def run_train_planner(cfg, command: str) -> None:
+    """``gyf train planner``: supervised training of the high-level planner (gyf/planner/train.py)."""
+    from gyf.planner.train import train_planner
+
+    if cfg.data is None:
+        c = cfg.collect
+        for controller, checkpoint in (
+            (c.working, c.working_checkpoint),
+            (c.transition, c.transition_checkpoint),
+            (c.recovery, c.recovery_checkpoint),
+        ):
+            _check_names(controller, "planner")
+            _check_checkpoint(controller, checkpoint)
+        _check_delay(c.action_delay_s)
+    _check_writable_dir(Path(cfg.log_dir))
+    report = train_planner(cfg, command)
+    held = report.metrics["held_out"]
+    print(
+        f"held-out rollouts {report.metrics['held_out_rollouts']} ({held['steps']:,} steps): "
+        f"accuracy {100 * held['accuracy']:.2f} %, CoM height error {1000 * held['height_mae_m']:.1f} mm; "
+        f"confusion (rows target, columns chosen; working, transition, recovery) {held['confusion']}"
+    )
+    print(f"wrote {report.planner_file} and metrics.json, report.md in {cfg.log_dir}")
+    if report.shipped_file is not None:
+        print(f"shipped {report.shipped_file}")
+
+
 def _check_init_checkpoint(path: Path) -> None:
     """--init-from needs an rsl-rl training checkpoint (actor and critic)."""
     if not path.is_file():
@@ -490,6 +518,7 @@ def _usage() -> str:
     for name, (cls, _) in COMMANDS.items():
         lines.append(f"  {name:8s} {(cls.__doc__ or '').strip()}")
     lines.append(f"  {'train':8s} PPO training of a task: gyf train {{{','.join(TRAIN_TASKS)}}} [--resume CKPT] [options]")
+    lines.append(f"  {'':8s} supervised training of the planner: gyf train planner [--data FILE] [--ship] [options]")
     lines.append("\nRun 'gyf COMMAND --help' for a command's options.")
     return "\n".join(lines)
 
@@ -515,9 +544,14 @@ def main(argv: list[str] | None = None) -> int:
         if name not in COMMANDS and name != "train":
             raise UserError(f"unknown command {name!r} (choose from {', '.join(COMMANDS)})")
         if name == "train":
+            if rest and rest[0] == "planner":
+                from gyf.planner.train import PlannerTrainCfg
+
+                run_train_planner(_parse("train planner", PlannerTrainCfg, rest[1:]), "gyf train " + shlex.join(rest))
+                return 0
             if not rest or rest[0] not in TRAIN_TASKS:
                 got = rest[0] if rest else "nothing"
-                raise UserError(f"train needs a task ({', '.join(TRAIN_TASKS)}), got {got!r}")
+                raise UserError(f"train needs a task ({', '.join((*TRAIN_TASKS, 'planner'))}), got {got!r}")
             cls, default, argv_rest = _train_default(rest[0], rest[1:])
             run_train(_parse(f"train {rest[0]}", cls, argv_rest, default))
             return 0

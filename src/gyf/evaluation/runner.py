@@ -5,7 +5,9 @@ Outputs in ``out_dir``: ``rollouts.csv`` (one row per rollout), ``summary.json``
 (physics-rate non-foot contact force and joint-torque magnitude per rollout).
 
 Before a scenario's handover the working policy drives (``working``, by default
-the shipped standing policy); the metrics count from the handover on.
+the shipped standing policy), unless the controller under test says
+``drives_from_start = True`` (the Guardian, which wraps its own working policy);
+the metrics count from the handover on.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from pathlib import Path
 import numpy as np
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-from gyf.controllers.base import mix_commands
+from gyf.controllers.base import Controller, mix_commands
 from gyf.controllers.registry import make_controller
 from gyf.evaluation.metrics import MetricAccumulator, kinematic_acc, non_foot_contact_force
 from gyf.robot.go1_model import PHYSICS_DT_S
@@ -44,6 +46,11 @@ class EvalResult:
     wall_s: float
 
 
+def needs_working_stand_in(ctrl: Controller, handover: str) -> bool:
+    """Whether a working policy drives for ``ctrl`` until the scenario's handover."""
+    return handover != "start" and not getattr(ctrl, "drives_from_start", False)
+
+
 def run_rollouts(
     controller: str,
     scenario: str,
@@ -61,7 +68,7 @@ def run_rollouts(
     cfg = EnvCfg(batch, env_cfg.action_delay_s, env_cfg.nthread, env_cfg.noise, env_cfg.randomization)
     env = FallEnv(sc, cfg, seed)
     ctrl = make_controller(controller, batch, checkpoint)
-    working_ctrl = None if sc.handover == "start" else make_controller(working, batch)
+    working_ctrl = make_controller(working, batch) if needs_working_stand_in(ctrl, sc.handover) else None
     steps = env.horizon_steps
     standup_steps = int(round(STANDUP_WITHIN_S / CONTROL_DT_S))
     stood_up = np.zeros(rollouts, dtype=bool)

@@ -10,6 +10,7 @@ import numpy as np
 
 from gyf.controllers.base import mix_commands
 from gyf.controllers.registry import make_controller
+from gyf.evaluation.runner import needs_working_stand_in
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.scenarios import get_scenario
 from gyf.sim.batch_sim import CONTROL_DT_S
@@ -35,7 +36,7 @@ def render_rollout(
     env = FallEnv(get_scenario(scenario), cfg, seed)
     ctrl = make_controller(controller, 1, checkpoint)
     sc = get_scenario(scenario)
-    working_ctrl = None if sc.handover == "start" else make_controller(working, 1)
+    working_ctrl = make_controller(working, 1) if needs_working_stand_in(ctrl, sc.handover) else None
     obs = env.reset()
     model = env.sim.batch.get_model(0)
     data = mujoco.MjData(model)

@@ -127,6 +127,10 @@ class FallEnv:
         sc, s = self.scenario, self.sim
         if sc.handover == "disturbance":
             self.active[ids] = True
+        if sc.disturbance_probability < 1.0:  # drawn only then: scenarios that always strike keep their random stream
+            ids = ids[self.rng.random(len(ids)) < sc.disturbance_probability]
+            if not ids.size:
+                return
         if sc.disturbance == "ball":
             speed = self.rng.uniform(*sc.ball_speed_m_s, size=len(ids))
             pos, vel = ball_launch(self.kin, s.qpos[ids], speed, horizontal_dirs(self.rng, len(ids)))

@@ -58,11 +58,13 @@ REVERSED = NominalState(
     gravity_b=np.array([0.0, 0.0, 1.0]),
     quat_wxyz=np.array([0.0, 1.0, 0.0, 0.0]),
 )
-# Standing: nose up (pitch -90 deg) on the hind feet, front legs folded, hind calves at
-# -1.3 rad and hind thighs solved so the whole-body CoM lies above the hind feet.
+# Standing: nose up (pitch -90 deg) on the hind feet, front legs folded, hind calves at -1.9 rad
+# and hind thighs solved so the whole-body CoM lies above the hind feet. The crouch is what Kp 20
+# can carry: each hind knee needs ~12 N·m, and with targets inside the joint range (calf >= -0.89
+# rad) PD gives 20 (q + 0.89) N·m, only 8 N·m at a straighter -1.3 rad (which sags to -1.86).
 STANDING = NominalState(
-    q=_legs((0.0, 1.0, -2.6), (0.0, 1.0, -2.6), (0.0, 2.218, -1.3), (0.0, 2.218, -1.3)),
-    height_m=0.547,
+    q=_legs((0.0, 1.0, -2.6), (0.0, 1.0, -2.6), (0.0, 2.523, -1.9), (0.0, 2.523, -1.9)),
+    height_m=0.456,
     gravity_b=np.array([-1.0, 0.0, 0.0]),
     quat_wxyz=np.array([np.cos(-PI / 4), 0.0, np.sin(-PI / 4), 0.0]),
 )

@@ -1,0 +1,1 @@
+"""The high-level planner: labelling rules, data collection, network and supervised training."""

@@ -1,0 +1,308 @@
+"""Planner training data, collected in simulation as in the paper's "Data collection".
+
+Each rollout starts near the regular mode (scenario ``planner``) with cmd = 0 and the
+working policy as target, which stands the robot up; after ``working_s`` a 10 kg ball at
+1-5 m/s strikes it in a share ``ball_probability`` of the rollouts. The labels follow
+``gyf.planner.rules.LabelStateMachine``, and at every step the controller the target names
+drives, so the working policy never runs once the robot falls. A rollout ends once, after
+a fall, it has settled in the regular mode, or after ``working_s + horizon_s``. Rollouts
+whose simulation goes unstable are dropped (and counted).
+
+Per step the dataset holds the planner's inputs (observation history, cmd, previous
+height, previous target) and targets (skill, CoM height). The previous height input is the
+true whole-body CoM height of the step before plus Gaussian noise of
+``height_input_noise_m``: at run time the planner is fed its own estimate, which is off by
+about its error, and the noise keeps it from trusting the input more than that.
+
+Saved as one ``.npz`` (no pickles) with the collection config and summary statistics as
+JSON strings inside (``config_json``, ``stats_json``); the seed fixes every number.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+from gyf.controllers.guardian import dispatch
+from gyf.controllers.registry import make_controller
+from gyf.errors import UserError
+from gyf.evaluation.metrics import kinematic_acc
+from gyf.planner.rules import NUM_SKILLS, LabelStateMachine, Skill
+from gyf.sim.arrays import vec_norm
+from gyf.sim.batch_sim import BatchSim
+from gyf.sim.randomization import RandomizationCfg
+from gyf.tasks.fall_env import EnvCfg, FallEnv
+from gyf.tasks.modes import Mode
+from gyf.tasks.observations import OBS_HISTORY_DIM, NoiseCfg
+from gyf.tasks.scenarios import PLANNER_BALL_PROBABILITY, PLANNER_HORIZON_S, PLANNER_WORKING_S, get_scenario
+
+# Rollout ends (``PlannerDataset.rollout_end``).
+END_TIME_CAP = 0
+END_SETTLED_REGULAR = 1
+
+
+@dataclass(frozen=True)
+class PlannerDataCfg:
+    """Planner data collection: how many rollouts, which low-level controllers, which noise."""
+
+    rollouts: int = 1000
+    num_envs: int = 250
+    """Environments stepped together (a finished rollout's environment starts the next one)."""
+    nthread: int = 2
+    seed: int = 0
+    working: str = "standing"
+    working_checkpoint: Path | None = None
+    """Policy file or training checkpoint for a learned working policy (default: the shipped one)."""
+    transition: str = "transition"
+    transition_checkpoint: Path | None = None
+    recovery: str = "recovery"
+    recovery_checkpoint: Path | None = None
+    working_s: float = PLANNER_WORKING_S
+    """The working policy rises and stands this long before the ball."""
+    horizon_s: float = PLANNER_HORIZON_S
+    """Time after the ball before a rollout is cut."""
+    ball_probability: float = PLANNER_BALL_PROBABILITY
+    height_input_noise_m: float = 0.02
+    """Std of the Gaussian noise on the previous-height input (about the planner's expected error)."""
+    noise: bool = True
+    randomize: bool = True
+    action_delay_s: float = 0.02
+
+
+STEP_FIELDS = ("obs_history", "cmd", "prev_height_m", "prev_sigma", "sigma", "height_m", "mode", "rollout", "step")
+ROLLOUT_FIELDS = ("rollout_ball", "rollout_end")
+
+
+@dataclass
+class PlannerDataset:
+    """N steps of R rollouts, stored rollout after rollout.
+
+    Inputs: obs_history (N, 138) float32; cmd (N,) int8; prev_height_m (N,) float32;
+    prev_sigma (N,) int8 (the previous step's target). Targets: sigma (N,) int8 (skill);
+    height_m (N,) float32 (whole-body CoM height). Bookkeeping: mode (N,) int8
+    (``FallEnv.modes()``), rollout (N,) int32 in 0..R-1, step (N,) int32 within the rollout,
+    rollout_ball (R,) bool (a ball was launched), rollout_end (R,) int8 (``END_*``).
+    """
+
+    obs_history: np.ndarray
+    cmd: np.ndarray
+    prev_height_m: np.ndarray
+    prev_sigma: np.ndarray
+    sigma: np.ndarray
+    height_m: np.ndarray
+    mode: np.ndarray
+    rollout: np.ndarray
+    step: np.ndarray
+    rollout_ball: np.ndarray
+    rollout_end: np.ndarray
+    config: dict
+    stats: dict
+
+    @property
+    def num_rollouts(self) -> int:
+        return len(self.rollout_ball)
+
+
+def com_height_m(sim: BatchSim) -> np.ndarray:
+    """Whole-body CoM height of every simulation at its current state, (n,) m.
+
+    MuJoCo's ``subtree_com`` of the trunk (the robot's root body). After a step it lags the
+    state by one substep, so the position stage is recomputed first; that reads the state and
+    leaves the dynamics untouched (tests/test_planner.py checks both).
+    """
+    subtree_com = sim.batch.bind("subtree_com")  # (n, nbody, 3), refreshed by every batch call after this one
+    sim.batch.forward(None, stage=mujoco.mjtStage.mjSTAGE_POS)
+    return subtree_com[:, sim.trunk_id, 2].copy()
+
+
+def cfg_to_dict(cfg) -> dict:
+    return json.loads(json.dumps(dataclasses.asdict(cfg), default=str))
+
+
+class _RolloutBuffer:
+    """The current rollout of every environment, (n, T, ...)."""
+
+    def __init__(self, n: int, steps: int):
+        self.obs_history = np.zeros((n, steps, OBS_HISTORY_DIM), dtype=np.float32)
+        self.cmd = np.zeros((n, steps), dtype=np.int8)
+        self.prev_height_m = np.zeros((n, steps), dtype=np.float32)
+        self.prev_sigma = np.zeros((n, steps), dtype=np.int8)
+        self.sigma = np.zeros((n, steps), dtype=np.int8)
+        self.height_m = np.zeros((n, steps), dtype=np.float32)
+        self.mode = np.zeros((n, steps), dtype=np.int8)
+
+    def write(self, ids: np.ndarray, t: np.ndarray, **values: np.ndarray) -> None:
+        for name, v in values.items():
+            getattr(self, name)[ids, t] = v[ids]
+
+    def rollout(self, i: int, length: int) -> dict[str, np.ndarray]:
+        return {name: getattr(self, name)[i, :length].copy() for name in vars(self)}
+
+
+def collect(cfg: PlannerDataCfg, show_progress: bool = True) -> PlannerDataset:
+    """Run ``cfg.rollouts`` labelled rollouts (see the module docstring)."""
+    if cfg.rollouts <= 0 or cfg.num_envs <= 0 or cfg.nthread <= 0:
+        raise UserError("--collect.rollouts, --collect.num-envs and --collect.nthread must be positive")
+    if not 0.0 <= cfg.ball_probability <= 1.0:
+        raise UserError(f"--collect.ball-probability must be in [0, 1], got {cfg.ball_probability}")
+    sc = dataclasses.replace(
+        get_scenario("planner"), working_s=cfg.working_s, horizon_s=cfg.horizon_s, disturbance_probability=cfg.ball_probability
+    )
+    n = min(cfg.num_envs, cfg.rollouts)
+    env_cfg = EnvCfg(n, cfg.action_delay_s, cfg.nthread, NoiseCfg(enabled=cfg.noise), RandomizationCfg(enabled=cfg.randomize))
+    env = FallEnv(sc, env_cfg, cfg.seed)
+    controllers = (
+        make_controller(cfg.working, n, cfg.working_checkpoint),
+        make_controller(cfg.transition, n, cfg.transition_checkpoint),
+        make_controller(cfg.recovery, n, cfg.recovery_checkpoint),
+    )
+    height_rng = np.random.default_rng([cfg.seed, 1])  # apart from the env's stream
+    max_steps = env.horizon_steps
+    buf = _RolloutBuffer(n, max_steps)
+    labels = LabelStateMachine(n)
+    everyone = np.arange(n)
+    obs = env.reset()
+    for c in controllers:
+        c.reset(everyone)
+    labels.reset(everyone)
+    t = np.zeros(n, dtype=np.int64)  # steps recorded in each environment's current rollout
+    running = np.ones(n, dtype=bool)  # False once no more rollouts are needed from an environment
+    fresh = np.ones(n, dtype=bool)
+    stood = np.zeros(n, dtype=bool)
+    peak_acc = np.zeros(n)
+    prev_h = np.zeros(n)
+    done_rollouts: list[dict[str, np.ndarray]] = []
+    ball, end = [], []
+    discarded = 0
+    t0 = time.perf_counter()
+    with Progress(
+        TextColumn("planner data"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("rollouts"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        disable=not show_progress,
+    ) as progress:
+        bar = progress.add_task("collect", total=cfg.rollouts)
+        while len(done_rollouts) < cfg.rollouts:
+            mode = env.modes()
+            h = com_height_m(env.sim)
+            prev_h = np.where(fresh, h, prev_h)
+            fresh[:] = False
+            stood |= mode == Mode.STANDING
+            # A spike counts as a fall once the robot has stood up or the working phase is over,
+            # not during the rise itself.
+            armed = stood | (env.step_count >= env.disturbance_step)
+            lab = labels.step(peak_acc, prev_h, mode, armed)
+            h_in = prev_h + height_rng.normal(0.0, cfg.height_input_noise_m, size=n)
+            ids = np.flatnonzero(running)
+            buf.write(
+                ids, t[ids], obs_history=obs, cmd=lab.cmd, prev_height_m=h_in, prev_sigma=lab.prev_sigma,
+                sigma=lab.sigma, height_m=h, mode=mode,
+            )
+            out = env.step(dispatch(lab.sigma, controllers, obs))
+            obs = out.obs_history
+            peak_acc = vec_norm(kinematic_acc(out.record.base_acc_w)).max(axis=1)
+            prev_h = h
+            t += 1
+            finished = running & ~out.unstable & (lab.done | (t >= max_steps))
+            dropped = running & out.unstable  # already reset by the env
+            discarded += int(dropped.sum())
+            for i in np.flatnonzero(finished):
+                if len(done_rollouts) < cfg.rollouts:
+                    done_rollouts.append(buf.rollout(i, int(t[i])))
+                    ball.append(bool(env.ball_launch_step[i] > 0))
+                    end.append(END_SETTLED_REGULAR if lab.done[i] else END_TIME_CAP)
+            progress.update(bar, completed=len(done_rollouts))
+            free = np.flatnonzero(finished | dropped)
+            if free.size:
+                still_needed = cfg.rollouts - len(done_rollouts) - int((running & ~(finished | dropped)).sum())
+                restart, stop = free[: max(still_needed, 0)], free[max(still_needed, 0) :]
+                running[stop] = False
+                if restart.size:
+                    obs = env.reset(restart)
+                    for c in controllers:
+                        c.reset(restart)
+                    labels.reset(restart)
+                    t[restart] = 0
+                    fresh[restart] = True
+                    stood[restart] = False
+                    peak_acc[restart] = 0.0
+    wall = time.perf_counter() - t0
+    return _assemble(done_rollouts, np.array(ball), np.array(end, dtype=np.int8), cfg, discarded, wall, env.disturbance_step)
+
+
+def _assemble(rollouts, ball, end, cfg: PlannerDataCfg, discarded: int, wall_s: float, ball_step: int) -> PlannerDataset:
+    lengths = np.array([len(r["cmd"]) for r in rollouts])
+    arrays = {k: np.concatenate([r[k] for r in rollouts]) for k in rollouts[0]}
+    rollout = np.repeat(np.arange(len(rollouts), dtype=np.int32), lengths)
+    step = np.concatenate([np.arange(m, dtype=np.int32) for m in lengths])
+    sigma = arrays["sigma"]
+    fell = np.array([bool((r["sigma"] >= Skill.TRANSITION).any()) for r in rollouts])
+    first_fall = np.array([int(np.argmax(r["sigma"] >= Skill.TRANSITION)) for r in rollouts])
+    stats = {
+        "rollouts": len(rollouts),
+        "steps": int(len(sigma)),
+        "target_fraction": {s.name.lower(): float((sigma == s).mean()) for s in Skill},
+        "rollouts_with_ball": int(ball.sum()),
+        "rollouts_fallen": int(fell.sum()),
+        "rollouts_fallen_without_ball": int((fell & ~ball).sum()),
+        "rollouts_fallen_before_ball_step": int((fell & (first_fall < ball_step)).sum()),
+        "rollouts_recovering": int(sum(bool((r["sigma"] == Skill.RECOVERY).any()) for r in rollouts)),
+        "rollouts_settled_regular": int((end == END_SETTLED_REGULAR).sum()),
+        "rollouts_dropped_unstable": discarded,
+        "wall_s": round(wall_s, 2),
+    }
+    return PlannerDataset(
+        **arrays, rollout=rollout, step=step, rollout_ball=ball, rollout_end=end, config=cfg_to_dict(cfg), stats=stats
+    )
+
+
+def save_dataset(ds: PlannerDataset, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    arrays = {k: getattr(ds, k) for k in (*STEP_FIELDS, *ROLLOUT_FIELDS)}
+    with open(path, "wb") as f:  # a file object, so numpy does not append .npz to other names
+        np.savez(f, **arrays, config_json=np.array(json.dumps(ds.config)), stats_json=np.array(json.dumps(ds.stats)))
+
+
+def load_dataset(path: Path) -> PlannerDataset:
+    """A dataset written by ``save_dataset``; every problem is one ``UserError`` line."""
+    if not path.is_file():
+        raise UserError(f"planner data file {str(path)!r} not found")
+    if not zipfile.is_zipfile(path):
+        raise UserError(f"planner data file {str(path)!r} is not an .npz archive")
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            data = {k: f[k] for k in f.files}
+    except Exception as e:  # noqa: BLE001 - any unreadable file is the user's to fix
+        raise UserError(f"cannot read planner data file {str(path)!r}: {e}") from None
+    missing = [k for k in (*STEP_FIELDS, *ROLLOUT_FIELDS, "config_json", "stats_json") if k not in data]
+    if missing:
+        raise UserError(f"planner data file {str(path)!r} lacks {', '.join(missing)}")
+    obs = data["obs_history"]
+    if obs.ndim != 2 or obs.shape[1] != OBS_HISTORY_DIM:
+        raise UserError(f"planner data file {str(path)!r}: obs_history has shape {obs.shape}, expected (N, {OBS_HISTORY_DIM})")
+    n = obs.shape[0]
+    for k in STEP_FIELDS[1:]:
+        if data[k].shape != (n,):
+            raise UserError(f"planner data file {str(path)!r}: {k} has shape {data[k].shape}, expected ({n},)")
+    rollouts = data["rollout_ball"].shape
+    if data["rollout_end"].shape != rollouts or n == 0 or data["rollout"].max() >= rollouts[0] or data["rollout"].min() < 0:
+        raise UserError(f"planner data file {str(path)!r}: rollout indices do not match the {rollouts[0]} rollouts")
+    for k in ("cmd", "prev_sigma", "sigma"):
+        if data[k].min() < 0 or data[k].max() >= NUM_SKILLS:
+            raise UserError(f"planner data file {str(path)!r}: {k} has values outside 0..{NUM_SKILLS - 1}")
+    return PlannerDataset(
+        **{k: data[k] for k in (*STEP_FIELDS, *ROLLOUT_FIELDS)},
+        config=json.loads(str(data["config_json"])),
+        stats=json.loads(str(data["stats_json"])),
+    )
