@@ -94,7 +94,7 @@ def test_planner_sees_its_own_height_and_choice_and_the_command_rule():
     np.testing.assert_allclose(second[:, PREV_HEIGHT], [0.45, 0.30])
     np.testing.assert_array_equal(second[:, PREV_SIGMA], [[0, 1, 0], [1, 0, 0]])
     np.testing.assert_array_equal(second[:, CMD], [[1, 0, 0], [1, 0, 0]])  # 0.45 m is not low yet
-    np.testing.assert_array_equal(third[:, CMD], [[0, 1, 0], [1, 0, 0]])  # transition chosen and 0.35 m < 0.40 m
+    np.testing.assert_array_equal(third[:, CMD], [[0, 1, 0], [1, 0, 0]])  # transition chosen and 0.35 m < LOW_HEIGHT_M (0.375 m)
     np.testing.assert_array_equal(g.cmd, [1, 0])
 
 

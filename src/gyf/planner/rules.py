@@ -40,16 +40,17 @@ class Skill(IntEnum):
 NUM_SKILLS = 3
 
 # Peak kinematic trunk acceleration |a| (gravity removed, as the metrics' peak base
-# acceleration) over a control step's substeps. Chosen from 16 seeded rollouts of the ball
-# scenario with the standing pose held by PD (EnvCfg defaults): before the ball, |a| reads
-# 4 m/s^2 at the median and 10 at the 90th percentile (PD does not balance, so this already
-# includes slow tipping; free fall reads 9.8), and every first ball contact at 1-5 m/s peaked
-# at 41-225 m/s^2 within 3 steps. 30 m/s^2 (about 3 g) sits between the two.
+# acceleration) over a control step's substeps. Chosen from 32 seeded ball strikes (1-5 m/s,
+# EnvCfg defaults) on robots in the standing pose, launched after 0.1 s while PD still held
+# them upright: every first contact peaked at 34-200 m/s^2 within 3 steps, while before the
+# ball |a| stayed below 10 (settling from 1 mm up; free fall reads 9.8). 30 m/s^2 (about 3 g)
+# sits between the two. A balancing working policy's own stance was not measurable yet: the
+# data statistics count falls without a ball, which a too-low threshold would show as.
 FALL_ACC_M_S2 = 30.0
-# Whole-body CoM height (m). Nominal poses (``Kinematics.robot_com``): standing 0.54, regular
-# and reversed 0.30. 0.40 is below any upright sway and above both flat modes, so every fall
-# that ends in a flat mode passes it before settling there.
-LOW_HEIGHT_M = 0.40
+# Whole-body CoM height (m). Nominal poses (``Kinematics.robot_com``): standing 0.45, regular
+# and reversed 0.30; 0.375 lies midway, so every fall that ends in a flat mode passes it before
+# settling there and an upright robot swaying by less than 7 cm does not.
+LOW_HEIGHT_M = 0.375
 # 0.2 s in a mode counts as settled there: a roll passing through the reversed pose does
 # not, and it is short against the seconds a recovery takes.
 SETTLE_STEPS = 10
