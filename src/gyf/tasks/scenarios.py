@@ -322,15 +322,15 @@ def sample_rising(kin, rng, k):
 
 
 def sample_train_standing(kin, rng, k):
-    """The working policy's training mix: 1/2 near the regular mode, 1/4 part-way up, 1/4 already standing."""
+    """The working policy's training mix: 2/5 near the regular mode, 1/5 part-way up, 2/5 already standing."""
     return _mixture(
         kin,
         rng,
         k,
         [
-            (0.5, lambda m: sample_standup(kin, rng, m)),
-            (0.25, lambda m: sample_rising(kin, rng, m)),
-            (0.25, lambda m: sample_near_standing(kin, rng, m)),
+            (0.4, lambda m: sample_standup(kin, rng, m)),
+            (0.2, lambda m: sample_rising(kin, rng, m)),
+            (0.4, lambda m: sample_near_standing(kin, rng, m)),
         ],
     )
 
@@ -370,6 +370,45 @@ def sample_train_recovery(kin, rng, k):
 def sample_planner(kin, rng, k):
     """Planner data: near the regular mode as ``standup``; the working policy rises, then the ball may come."""
     return sample_standup(kin, rng, k)
+
+
+def fixed_pose_sampler(quat_wxyz: np.ndarray, q: np.ndarray, clearance_m: float, doc: str):
+    """A sampler of k copies of one state: trunk orientation quat_wxyz (4,), joints q (12,), at rest,
+    lowest point ``clearance_m`` above the ground; the PD targets of the first, delayed substeps hold q.
+
+    Rollouts from it differ only by domain randomization and observation noise (the phase plane,
+    the released robot of Table II). ``doc`` is the sampler's one-line description.
+    """
+
+    def sample(kin: Kinematics, rng: np.random.Generator, k: int) -> InitialStates:
+        st = _base_states(kin.model, k, q, np.tile(quat_wxyz, (k, 1)))
+        _rest_on(kin, st, 0.0, clearance_m)
+        return st
+
+    sample.__doc__ = doc
+    return sample
+
+
+# Table II (paper, "Real World Experiment"): joints locked in the standing pose, the robot held
+# pitched nose-up by this angle from the regular mode, then released to the controller.
+RELEASE_PITCHES_DEG = (45, 75, 105, 135)
+RELEASE_CLEARANCE_M = 0.001  # resting on the ground, as held by hand on the floor
+
+
+def pitched_up_quat(pitch_deg: float) -> np.ndarray:
+    """(4,) wxyz: the regular orientation pitched nose-up by pitch_deg (90 = the standing mode's)."""
+    return axis_angle_quat(np.array([0.0, 1.0, 0.0]), np.array([-np.deg2rad(pitch_deg)]))[0]
+
+
+def release_sampler(pitch_deg: float):
+    """Standing joint pose, nose-up by pitch_deg, at rest on the ground: the real-world release."""
+    return fixed_pose_sampler(
+        pitched_up_quat(pitch_deg),
+        STANDING.q,
+        RELEASE_CLEARANCE_M,
+        f"Joints in the standing pose (held by PD until the controller's first command), pitched {pitch_deg} deg "
+        "nose-up from the regular mode, at rest on the ground, then released",
+    )
 
 
 @dataclass(frozen=True)
@@ -424,6 +463,7 @@ SCENARIOS: dict[str, Scenario] = {
         ),
         Scenario("reversed", sample_reversed, SceneCfg()),
         Scenario("train_recovery", sample_train_recovery, SceneCfg()),
+        *(Scenario(f"release{a}", release_sampler(a), SceneCfg()) for a in RELEASE_PITCHES_DEG),
     )
 }
 EVAL_SCENARIOS = ("stage", "ball", "drop")

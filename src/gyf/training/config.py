@@ -64,6 +64,9 @@ class StandingTrainCfg(TrainCfg):
     """``gyf train standing``: PPO on the working policy's task (stand on the hind feet)."""
 
     task: StandingTaskCfg = field(default_factory=StandingTaskCfg)
+    # Balancing on two feet does not survive the transition task's exploration noise
+    # (0.2 = 0.52 rad at the thighs): with it every standing start fell within a second.
+    policy: PolicyCfg = field(default_factory=lambda: PolicyCfg(init_std=0.07))
     max_iterations: int = 1000
     log_dir: Path = Path("runs/train/standing")
 
