@@ -124,6 +124,16 @@ def stable_mode_bonus(ctx: RewardContext) -> np.ndarray:
 # --- balance: the working policy on its hind feet ------------------------------------
 
 
+def standing_orientation(ctx: RewardContext) -> np.ndarray:
+    """((1 + f_z) / 2)^2 in [0, 1], f_z the world-z of the trunk's forward axis (-g_b,x): 1 nose-up, 0.25 flat."""
+    return (0.5 - 0.5 * ctx.gravity_b[:, 0]) ** 2
+
+
+def standing_height(ctx: RewardContext) -> np.ndarray:
+    """exp(-(h_m - min(h, h_m))) in (0, 1]: 1 at or above the target trunk height (m)."""
+    return np.exp(-(ctx.target_height_m - np.minimum(ctx.height_m, ctx.target_height_m)))
+
+
 def balance_angular_velocity(ctx: RewardContext) -> np.ndarray:
     """||omega_b||^2 of the trunk (rad²/s²): wobbling and hopping."""
     return (ctx.ang_vel_b**2).sum(axis=-1)
@@ -152,6 +162,8 @@ TERMS = {
         smooth_torque,
         smooth_action_rate,
         stable_mode_bonus,
+        standing_orientation,
+        standing_height,
         balance_angular_velocity,
         balance_front_feet_contact,
         balance_hind_feet_air,

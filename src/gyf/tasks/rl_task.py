@@ -103,6 +103,10 @@ class RLTask:
         """Index into ``targets`` for every env, (n,) int."""
         return np.zeros(self.n, dtype=np.int64)
 
+    def terminated(self) -> np.ndarray:
+        """(n,) bool: episodes that end here without bootstrapping (a failure); none by default."""
+        return np.zeros(self.n, dtype=bool)
+
     # --- episode bookkeeping -----------------------------------------------------------
     def reset(self) -> tuple[np.ndarray, np.ndarray]:
         self.obs = self.env.reset()
@@ -193,11 +197,15 @@ class RLTask:
         # An unstable simulation (already reset by the env) ends its episode like a time-out:
         # bootstrapped, so that blowing up the physics is never a way out of negative rewards.
         time_out = ended | out.unstable
-        done = time_out
+        failed = self.terminated() & stable & ~ended
+        done = time_out | failed
         if (ended & stable).any():
             ids = np.flatnonzero(ended & stable)
             log.update(self._episode_log(ids, stable_mode[ids], body_mass[ids, 0]))
             env.reset(ids)
+        log["Episode/terminated"] = float(failed.sum())
+        if failed.any():
+            env.reset(np.flatnonzero(failed))
         if done.any():
             self._begin(np.flatnonzero(done))
         log["Episode/unstable_resets"] = float(out.unstable.sum())

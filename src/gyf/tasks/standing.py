@@ -4,36 +4,47 @@ The paper's working policy (after Smith et al. 2023) stands the Go1 on its hind
 legs; it is also the paper's Standing baseline. Starts are mostly near the
 regular mode (the rise) and partly already upright (the balance), with noise,
 domain randomization and the action delay on, as for the transition controller.
-The distance terms pull towards the standing nominal state; light balance terms
-keep the front feet up and discourage (but allow) the steps and hops with which a
-robot on two point feet keeps its pitch.
+Positive terms reward a nose-up trunk at the standing height; an episode fails
+(ends, not bootstrapped) once the robot has fallen; light costs keep the front feet
+up and discourage (but allow) the steps and hops with which a robot on two point
+feet keeps its pitch.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from gyf.tasks.modes import STANDING, Mode
+from gyf.tasks.observations import projected_gravity
 from gyf.tasks.rl_task import RLTask, TaskCfg
+
+
+# An episode fails (ends without bootstrapping) once the trunk is this low or the nose points down.
+FALLEN_HEIGHT_M = 0.16
+NOSE_DOWN_FORWARD_Z = -0.25
 
 
 @dataclass(frozen=True)
 class StandingRewardScales:
-    """Weight of each reward term (per second: the step reward is sum_i w_i term_i dt)."""
+    """Weight of each reward term (per second: the step reward is sum_i w_i term_i dt).
 
-    transition_joint_distance: float = -0.1
-    transition_height_distance: float = -4.0
-    transition_gravity_distance: float = -2.0
-    # On two point feet the pitch can only be balanced by stepping and hopping: keep those
-    # cheap (a first run with -1.0 per hind foot in the air and -0.02 on the body rate learned
-    # to lie down instead). The classifier still wants both feet down and the body settled.
+    Mostly positive, as MuJoCo Playground's Go1 footstand: with falls ending the episode,
+    every second upright is worth having. Negative-only distances made the earlier runs
+    settle for lying calmly in the regular mode.
+    """
+
+    standing_orientation: float = 1.0
+    standing_height: float = 1.0
+    stable_mode_bonus: float = 1.0
+    transition_joint_distance: float = -0.05
+    # On two point feet the pitch can only be balanced by stepping and hopping: keep those cheap.
     balance_angular_velocity: float = -0.005
-    balance_front_feet_contact: float = -0.3
-    balance_hind_feet_air: float = -0.1
-    safety_contact_force_z: float = -2.0e-3
-    smooth_torque: float = -2.0e-4
-    smooth_action_rate: float = -0.02
-    stable_mode_bonus: float = 2.0
+    balance_front_feet_contact: float = -0.1
+    balance_hind_feet_air: float = -0.05
+    smooth_torque: float = -1.0e-4
+    smooth_action_rate: float = -0.01
 
 
 @dataclass(frozen=True)
@@ -50,3 +61,9 @@ class StandingTask(RLTask):
 
     def __init__(self, cfg: StandingTaskCfg, seed: int):
         super().__init__(cfg, cfg.rewards, seed)
+
+    def terminated(self) -> np.ndarray:
+        """Fallen: trunk below FALLEN_HEIGHT_M, or its forward axis pointing down (nose first)."""
+        s = self.env.sim
+        forward_z = -projected_gravity(s.qpos[:, 3:7])[:, 0]
+        return (s.qpos[:, 2] < FALLEN_HEIGHT_M) | (forward_z < NOSE_DOWN_FORWARD_Z)
