@@ -8,6 +8,8 @@ from gyf.tasks.rewards import (
     balance_angular_velocity,
     balance_front_feet_contact,
     balance_hind_feet_air,
+    standing_height,
+    standing_orientation,
     safety_contact_force_z,
     safety_net_force_z,
     safety_yank_z,
@@ -19,7 +21,7 @@ from gyf.tasks.rewards import (
     transition_height_distance,
     transition_joint_distance,
 )
-from gyf.tasks.modes import REGULAR, REVERSED, Mode
+from gyf.tasks.modes import REGULAR, REVERSED, STANDING, Mode
 
 DT = 0.005
 
@@ -122,3 +124,11 @@ def test_balance_terms_on_a_hopping_wobbling_robot():
     assert balance_angular_velocity(c)[0] == pytest.approx(5.0)
     still = ctx(foot_contact=np.array([[False, False, True, True]]))
     assert (balance_front_feet_contact(still)[0], balance_hind_feet_air(still)[0]) == (0.0, 0.0)
+
+
+def test_standing_orientation_and_height_rewards():
+    flat, nose_up, nose_down = REGULAR.gravity_b, STANDING.gravity_b, -STANDING.gravity_b
+    g = np.stack([flat, nose_up, nose_down])
+    np.testing.assert_allclose(standing_orientation(ctx(gravity_b=g)), [0.25, 1.0, 0.0])
+    h = ctx(height_m=np.array([0.28, 0.456, 0.6]), target_height_m=np.full(3, 0.456))
+    np.testing.assert_allclose(standing_height(h), [np.exp(-0.176), 1.0, 1.0])  # capped at the target

@@ -215,3 +215,13 @@ def test_fine_tuning_bad_inputs(args, needle):
 def test_init_from_a_policy_file_is_rejected():
     code, lines = run_cli("train", "recovery", "--init-from", str(shipped_policy_path("transition")))
     assert code == 2 and len(lines) == 1 and "not a training checkpoint" in lines[0], lines
+
+
+def test_a_fallen_standing_episode_ends_without_bootstrapping():
+    task = StandingTask(StandingTaskCfg(num_envs=2, nthread=1), seed=0)
+    task.reset()
+    task.episode_step[:] = 0
+    task.env.sim.qpos[1, 2] = 0.10  # env 1: trunk on the floor
+    step = task.step(np.zeros((2, 12)))
+    assert step.done.tolist() == [False, True] and step.time_out.tolist() == [False, False]
+    assert step.log["Episode/terminated"] == 1.0 and task.episode_step[1] == 0
