@@ -131,4 +131,4 @@ def test_standing_orientation_and_height_rewards():
     g = np.stack([flat, nose_up, nose_down])
     np.testing.assert_allclose(standing_orientation(ctx(gravity_b=g)), [0.25, 1.0, 0.0])
     h = ctx(height_m=np.array([0.28, 0.456, 0.6]), target_height_m=np.full(3, 0.456))
-    np.testing.assert_allclose(standing_height(h), [np.exp(-0.176), 1.0, 1.0])  # capped at the target
+    np.testing.assert_allclose(standing_height(h), [np.exp(-1.76), 1.0, 1.0])  # capped at the target

@@ -225,3 +225,14 @@ def test_a_fallen_standing_episode_ends_without_bootstrapping():
     step = task.step(np.zeros((2, 12)))
     assert step.done.tolist() == [False, True] and step.time_out.tolist() == [False, False]
     assert step.log["Episode/terminated"] == 1.0 and task.episode_step[1] == 0
+
+
+def test_standing_episode_fails_once_it_tips_back_after_being_upright():
+    task = StandingTask(StandingTaskCfg(num_envs=2, nthread=1), seed=0)
+    task.reset()
+    task.episode_step[:] = 0
+    task._was_upright[:] = [True, False]  # env 0 stood earlier in this episode
+    s = task.env.sim
+    s.qpos[:, 3:7] = REGULAR.quat_wxyz  # both now lie flat on four feet (forward axis horizontal)
+    s.qpos[:, 2] = REGULAR.height_m
+    assert task.terminated().tolist() == [True, False]

@@ -312,6 +312,16 @@ def run_train_planner(cfg, command: str) -> None:
         print(f"shipped {report.shipped_file}")
 
 
+def run_reproduce(cfg, command: str) -> None:
+    """``gyf reproduce``: the paper's tables and figures (gyf/evaluation/reproduce.py)."""
+    from gyf.evaluation.reproduce import reproduce, resolve_policies
+
+    resolve_policies(cfg.policies)  # a missing policy fails before anything is written
+    _check_writable_dir(Path(cfg.out))
+    report = reproduce(cfg, command)
+    print(f"wrote {report} with its figures and CSVs in {cfg.out}")
+
+
 def _check_init_checkpoint(path: Path) -> None:
     """--init-from needs an rsl-rl training checkpoint (actor and critic)."""
     if not path.is_file():
@@ -519,6 +529,7 @@ def _usage() -> str:
         lines.append(f"  {name:8s} {(cls.__doc__ or '').strip()}")
     lines.append(f"  {'train':8s} PPO training of a task: gyf train {{{','.join(TRAIN_TASKS)}}} [--resume CKPT] [options]")
     lines.append(f"  {'':8s} supervised training of the planner: gyf train planner [--data FILE] [--ship] [options]")
+    lines.append(f"  {'reproduce':8s} the paper's tables and figures (resumable): gyf reproduce --rollouts N --out DIR")
     lines.append("\nRun 'gyf COMMAND --help' for a command's options.")
     return "\n".join(lines)
 
@@ -541,8 +552,13 @@ def main(argv: list[str] | None = None) -> int:
         return 0 if argv else 2
     name, rest = argv[0], argv[1:]
     try:
-        if name not in COMMANDS and name != "train":
+        if name not in COMMANDS and name not in ("train", "reproduce"):
             raise UserError(f"unknown command {name!r} (choose from {', '.join(COMMANDS)})")
+        if name == "reproduce":
+            from gyf.evaluation.reproduce import ReproduceCfg
+
+            run_reproduce(_parse(name, ReproduceCfg, rest), "gyf reproduce " + shlex.join(rest))
+            return 0
         if name == "train":
             if rest and rest[0] == "planner":
                 from gyf.planner.train import PlannerTrainCfg

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Mapping
 
 from gyf.controllers.base import Controller
 from gyf.controllers.builtin import DampingController, HoldController
@@ -20,32 +21,72 @@ BUILTIN: dict[str, Callable[[int], Controller]] = {
     "hold-reversed": lambda n: HoldController(n, Mode.REVERSED),
 }
 # Learned controllers: name -> how their normalized actions become joint targets.
-LEARNED = {"transition": action_to_joint_targets, "standing": action_to_joint_targets, "recovery": action_to_joint_targets}
-# The Guardian (planner + transition + recovery) around a working policy: name -> working policy.
-GUARDIANS = {"gyf": "standing", "gyf-hold": "hold"}
+# ``transition_noball`` is the ablation's transition controller ("GYF w/o transition"), trained
+# like ``transition`` on ``--task.scenario train_noball``.
+LEARNED = {
+    "transition": action_to_joint_targets,
+    "standing": action_to_joint_targets,
+    "recovery": action_to_joint_targets,
+    "transition_noball": action_to_joint_targets,
+}
+
+
+@dataclass(frozen=True)
+class GuardianSpec:
+    """The controllers in a Guardian's three slots, by name; the planner is always the planner file."""
+
+    working: str
+    transition: str = "transition"
+    recovery: str = "recovery"
+
+
+GUARDIANS = {
+    "gyf": GuardianSpec("standing"),
+    "gyf-hold": GuardianSpec("hold"),
+    # The paper's Damping baseline: once the planner detects the fall, damping instead of the
+    # transition controller, and damping throughout ("consistently operates in damping mode").
+    "gyf-damping": GuardianSpec("standing", transition="damping", recovery="damping"),
+    # The paper's ablation "GYF w/o transition": a transition controller trained without ball strikes.
+    "gyf-noball": GuardianSpec("standing", transition="transition_noball"),
+}
 CONTROLLERS = (*BUILTIN, *LEARNED, *GUARDIANS)
 
 
-def make_controller(name: str, num_envs: int, checkpoint: Path | None = None) -> Controller:
+def policies_used(name: str) -> tuple[str, ...]:
+    """The policy files (by name: standing, transition, ..., planner) that controller ``name`` loads."""
+    if name in LEARNED:
+        return (name,)
+    if name in GUARDIANS:
+        spec = GUARDIANS[name]
+        return ("planner", *(p for slot in (spec.working, spec.transition, spec.recovery) for p in policies_used(slot)))
+    return ()
+
+
+def make_controller(
+    name: str, num_envs: int, checkpoint: Path | None = None, policies: Mapping[str, Path] | None = None
+) -> Controller:
     """A controller by name; learned ones load ``checkpoint`` or the shipped policy.
 
     For a Guardian ``checkpoint`` is the planner file (default: the shipped planner); its
-    low-level controllers are the shipped policies.
+    low-level controllers are the shipped policies. ``policies`` replaces shipped files by
+    policy name (``policies_used``), for this controller and the ones inside it.
     """
+    files = dict(policies or {})
     if name in BUILTIN:
         if checkpoint is not None:
             raise ValueError(f"controller {name!r} takes no checkpoint")
         return BUILTIN[name](num_envs)
     if name in LEARNED:
-        return PolicyController(name, num_envs, checkpoint or shipped_policy_path(name), LEARNED[name])
+        return PolicyController(name, num_envs, checkpoint or files.get(name) or shipped_policy_path(name), LEARNED[name])
     if name in GUARDIANS:
-        planner, _ = load_planner(checkpoint or shipped_policy_path("planner"))
+        spec = GUARDIANS[name]
+        planner, _ = load_planner(checkpoint or files.get("planner") or shipped_policy_path("planner"))
         return Guardian(
             num_envs,
             planner.predict,
-            working=make_controller(GUARDIANS[name], num_envs),
-            transition=make_controller("transition", num_envs),
-            recovery=make_controller("recovery", num_envs),
+            working=make_controller(spec.working, num_envs, policies=files),
+            transition=make_controller(spec.transition, num_envs, policies=files),
+            recovery=make_controller(spec.recovery, num_envs, policies=files),
             name=name,
         )
     raise KeyError(f"unknown controller {name!r} (choose from {', '.join(CONTROLLERS)})")

@@ -3,6 +3,9 @@
 Outputs in ``out_dir``: ``rollouts.csv`` (one row per rollout), ``summary.json``
 (means and standard deviations over the stable rollouts) and ``series.npz``
 (physics-rate non-foot contact force and joint-torque magnitude per rollout).
+With ``record_states`` the result also holds every rollout's robot state at
+control rate (``RolloutStates``), for phase planes; off by default, it costs
+the normal path nothing.
 
 Before a scenario's handover the working policy drives (``working``, by default
 the shipped standing policy), unless the controller under test says
@@ -12,11 +15,13 @@ the metrics count from the handover on.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Mapping
 
 import numpy as np
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
@@ -28,11 +33,23 @@ from gyf.robot.go1_model import PHYSICS_DT_S
 from gyf.sim.batch_sim import CONTROL_DT_S, SUBSTEPS
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.modes import MODE_NAMES, Mode
-from gyf.tasks.scenarios import get_scenario
+from gyf.tasks.scenarios import Scenario, get_scenario
 
 STANDUP_WITHIN_S = 2.0  # standing_success: standing by then, and still standing at the end
 
 METRIC_KEYS = ("peak_contact_force_n", "peak_base_jerk_m_s3", "peak_base_net_force_n", "peak_base_acc_m_s2")
+
+
+@dataclass(frozen=True)
+class RolloutStates:
+    """Control-rate states of N rollouts of K control steps; index 0 is the start, k the state after step k.
+
+    qpos: (N, K + 1, 19) float32, the robot's generalized positions (trunk xyz, wxyz, 12 joints).
+    ball_present: (N, K + 1) bool, the ball launched and not yet taken out of the scene.
+    """
+
+    qpos: np.ndarray
+    ball_present: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -44,6 +61,7 @@ class EvalResult:
     contact_series_n: np.ndarray  # (N, T) float32
     torque_series_nm: np.ndarray  # (N, T) float32
     wall_s: float
+    states: RolloutStates | None = None  # with record_states only
 
 
 def needs_working_stand_in(ctrl: Controller, handover: str) -> bool:
@@ -53,22 +71,32 @@ def needs_working_stand_in(ctrl: Controller, handover: str) -> bool:
 
 def run_rollouts(
     controller: str,
-    scenario: str,
+    scenario: str | Scenario,
     rollouts: int,
     seed: int,
     env_cfg: EnvCfg = EnvCfg(),
     show_progress: bool = True,
     checkpoint: Path | None = None,
     working: str = "standing",
+    policies: Mapping[str, Path] | None = None,
+    record_states: bool = False,
+    progress: Progress | None = None,
 ) -> EvalResult:
+    """N seeded rollouts of ``controller`` on ``scenario`` (a name or a ``Scenario``).
+
+    policies: policy files by name replacing the shipped ones (``make_controller``);
+    record_states: also return ``RolloutStates``; progress: a live rich progress display to
+    add this run's bar to (instead of opening one).
+    """
     if rollouts <= 0:
         raise ValueError(f"rollouts must be positive, got {rollouts}")
-    sc = get_scenario(scenario)
+    sc = scenario if isinstance(scenario, Scenario) else get_scenario(scenario)
+    scenario = sc.name
     batch = min(env_cfg.num_envs, rollouts)
     cfg = EnvCfg(batch, env_cfg.action_delay_s, env_cfg.nthread, env_cfg.noise, env_cfg.randomization)
     env = FallEnv(sc, cfg, seed)
-    ctrl = make_controller(controller, batch, checkpoint)
-    working_ctrl = make_controller(working, batch) if needs_working_stand_in(ctrl, sc.handover) else None
+    ctrl = make_controller(controller, batch, checkpoint, policies)
+    working_ctrl = make_controller(working, batch, policies=policies) if needs_working_stand_in(ctrl, sc.handover) else None
     steps = env.horizon_steps
     standup_steps = int(round(STANDUP_WITHIN_S / CONTROL_DT_S))
     stood_up = np.zeros(rollouts, dtype=bool)
@@ -77,19 +105,24 @@ def run_rollouts(
     unstable_all = np.zeros(rollouts, dtype=bool)
     contact = np.zeros((rollouts, steps * SUBSTEPS), dtype=np.float32)
     torque = np.zeros((rollouts, steps * SUBSTEPS), dtype=np.float32)
+    if record_states:
+        qpos_all = np.zeros((rollouts, steps + 1, 19), dtype=np.float32)
+        ball_all = np.zeros((rollouts, steps + 1), dtype=bool)
     t0 = time.perf_counter()
-    with Progress(
-        TextColumn(f"{controller} on {scenario}"),
+    own = Progress(
+        TextColumn("{task.description}"),
         BarColumn(),
         TextColumn("{task.completed}/{task.total} rollouts"),
         TimeElapsedColumn(),
         TimeRemainingColumn(),
         disable=not show_progress,
         transient=False,
-    ) as progress:
-        task = progress.add_task("eval", total=rollouts)
+    )
+    with (own if progress is None else contextlib.nullcontext(progress)) as progress:
+        task = progress.add_task(f"{controller} on {scenario}", total=rollouts)
         for start in range(0, rollouts, batch):
             k = min(batch, rollouts - start)
+            sl = slice(start, start + k)
             obs = env.reset()
             ctrl.reset(np.arange(batch))
             if working_ctrl is not None:
@@ -97,6 +130,8 @@ def run_rollouts(
             acc = MetricAccumulator(batch, steps, SUBSTEPS, PHYSICS_DT_S, env.sim.body_mass[:, env.sim.trunk_id].copy())
             bad = np.zeros(batch, dtype=bool)
             standing_by = np.zeros(batch, dtype=bool)
+            if record_states:
+                qpos_all[sl, 0], ball_all[sl, 0] = env.sim.qpos[:k, :19], ~env.ball_gone[:k]
             for step in range(steps):
                 cmd = ctrl.act(obs)
                 if working_ctrl is not None and not env.active.all():
@@ -111,10 +146,11 @@ def run_rollouts(
                 )
                 bad |= out.unstable
                 obs = out.obs_history
+                if record_states:
+                    qpos_all[sl, step + 1], ball_all[sl, step + 1] = env.sim.qpos[:k, :19], ~env.ball_gone[:k]
                 if step < standup_steps:
                     standing_by |= env.modes() == Mode.STANDING
             res = acc.result()
-            sl = slice(start, start + k)
             ok = ~bad[:k]
             for key in METRIC_KEYS:
                 vals = getattr(res, key)[:k].copy()
@@ -134,7 +170,8 @@ def run_rollouts(
         ok = ~unstable_all
         success = stood_up & (final_mode == Mode.STANDING)
         summary["standing_success_fraction"] = float(success[ok].mean()) if ok.any() else 0.0
-    return EvalResult(summary, peaks, final_mode, unstable_all, contact, torque, wall)
+    states = RolloutStates(qpos_all, ball_all) if record_states else None
+    return EvalResult(summary, peaks, final_mode, unstable_all, contact, torque, wall, states)
 
 
 def _summarize(controller, scenario, rollouts, seed, peaks, final_mode, unstable, wall) -> dict:

@@ -14,6 +14,17 @@ PAPER_TABLE_I = {
     ("ball", "damping"): ((1736.59, 1390.58), (3831.76, 1884.66), (359.36, 191.56)),
     ("drop", "damping"): ((1172.53, 1003.96), (3717.58, 1118.49), (358.98, 102.05)),
 }
+# Paper, Table II (real robot, released at a pitch from the regular mode; GYF 3 runs, baselines 1):
+# (pitch deg, method) -> (peak base acc m/s², peak base jerk m/s³). The paper notes the IMU saturates,
+# so the baselines' true peaks may be higher.
+PAPER_TABLE_II = {
+    (45, "gyf"): (20.2, 1203.08), (75, "gyf"): (25.71, 1424.37),
+    (105, "gyf"): (26.85, 1423.46), (135, "gyf"): (17.23, 1177.45),
+    (45, "standing"): (29.58, 1734.56), (75, "standing"): (34.78, 1934.76),
+    (105, "standing"): (46.22, 2567.05), (135, "standing"): (32.34, 1569.56),
+    (45, "damping"): (40.53, 2323.48), (75, "damping"): (42.30, 2543.44),
+    (105, "damping"): (44.23, 2329.88), (135, "damping"): (29.27, 1667.79),
+}
 _KEYS = ("peak_contact_force_n", "peak_base_jerk_m_s3", "peak_base_net_force_n")
 # Our controller whose paper row is compared: on `drop` the paper's GYF runs its transition
 # controller from the first step (the planner selects it at once), so ours is compared with it.

@@ -129,9 +129,13 @@ def standing_orientation(ctx: RewardContext) -> np.ndarray:
     return (0.5 - 0.5 * ctx.gravity_b[:, 0]) ** 2
 
 
+STANDING_HEIGHT_SCALE_M = 0.1  # the regular mode's 0.18 m shortfall scores exp(-1.8) = 0.17
+
+
 def standing_height(ctx: RewardContext) -> np.ndarray:
-    """exp(-(h_m - min(h, h_m))) in (0, 1]: 1 at or above the target trunk height (m)."""
-    return np.exp(-(ctx.target_height_m - np.minimum(ctx.height_m, ctx.target_height_m)))
+    """exp(-(h_m - min(h, h_m)) / 0.1 m) in (0, 1]: 1 at or above the target trunk height."""
+    shortfall = ctx.target_height_m - np.minimum(ctx.height_m, ctx.target_height_m)
+    return np.exp(-shortfall / STANDING_HEIGHT_SCALE_M)
 
 
 def balance_angular_velocity(ctx: RewardContext) -> np.ndarray:

@@ -21,9 +21,14 @@ from gyf.tasks.observations import projected_gravity
 from gyf.tasks.rl_task import RLTask, TaskCfg
 
 
-# An episode fails (ends without bootstrapping) once the trunk is this low or the nose points down.
+# An episode fails (ends without bootstrapping) once the trunk is this low or the nose points
+# down, and, once the robot has been upright (forward axis above UPRIGHT_FORWARD_Z), as soon as
+# it tips back below TIPPED_FORWARD_Z: dropping back onto four feet then costs the rest of the
+# episode, which makes balancing worth learning.
 FALLEN_HEIGHT_M = 0.16
 NOSE_DOWN_FORWARD_Z = -0.25
+UPRIGHT_FORWARD_Z = 0.9
+TIPPED_FORWARD_Z = 0.5
 
 
 @dataclass(frozen=True)
@@ -35,7 +40,7 @@ class StandingRewardScales:
     settle for lying calmly in the regular mode.
     """
 
-    standing_orientation: float = 1.0
+    standing_orientation: float = 2.0
     standing_height: float = 1.0
     stable_mode_bonus: float = 1.0
     transition_joint_distance: float = -0.05
@@ -60,10 +65,17 @@ class StandingTask(RLTask):
     goal_modes = (Mode.STANDING,)
 
     def __init__(self, cfg: StandingTaskCfg, seed: int):
+        self._was_upright = np.zeros(cfg.num_envs, dtype=bool)
         super().__init__(cfg, cfg.rewards, seed)
 
+    def _begin(self, ids: np.ndarray) -> None:
+        super()._begin(ids)
+        self._was_upright[ids] = False
+
     def terminated(self) -> np.ndarray:
-        """Fallen: trunk below FALLEN_HEIGHT_M, or its forward axis pointing down (nose first)."""
+        """Fallen (trunk low, nose down), or tipped back after having been upright, (n,) bool."""
         s = self.env.sim
         forward_z = -projected_gravity(s.qpos[:, 3:7])[:, 0]
-        return (s.qpos[:, 2] < FALLEN_HEIGHT_M) | (forward_z < NOSE_DOWN_FORWARD_Z)
+        self._was_upright |= forward_z > UPRIGHT_FORWARD_Z
+        fallen = (s.qpos[:, 2] < FALLEN_HEIGHT_M) | (forward_z < NOSE_DOWN_FORWARD_Z)
+        return fallen | (self._was_upright & (forward_z < TIPPED_FORWARD_Z))
