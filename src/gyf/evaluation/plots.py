@@ -45,6 +45,10 @@ def phase_plane_figure(
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="center right")
     axes[-1, 0].set_xlabel("mean hip-thigh angle [rad]")
+    return _save(fig, out, title)
+
+
+def _save(fig, out: Path, title: str) -> Path:
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -69,9 +73,4 @@ def band_figure(
         ax.set_ylim(bottom=0.0)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=120)
-    plt.close(fig)
-    return out
+    return _save(fig, out, title)

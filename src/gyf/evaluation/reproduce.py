@@ -36,13 +36,13 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.progress import Progress
 
 from gyf.controllers.policy import shipped_policy_path
 from gyf.controllers.registry import GUARDIANS, policies_used
 from gyf.errors import UserError
 from gyf.evaluation import plots
-from gyf.evaluation.runner import run_rollouts, write_results
+from gyf.evaluation.runner import rollout_progress, run_rollouts, write_results
 from gyf.evaluation.suite import PAPER_TABLE_I, PAPER_TABLE_II
 from gyf.robot.go1_model import PHYSICS_DT_S, SceneCfg
 from gyf.sim.batch_sim import CONTROL_DT_S, SUBSTEPS
@@ -695,14 +695,7 @@ def reproduce(cfg: ReproduceCfg, command: str, show_progress: bool = True) -> Pa
     todo = [(c, k) for c, k in zip(cells, keys) if not is_cached(c.dir(cfg.out), k)]
     if show_progress:
         print(f"{len(cells)} cells, {len(cells) - len(todo)} already in {cfg.out / 'cells'}, {len(todo)} to run")
-    with Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        TextColumn("{task.completed}/{task.total} rollouts"),
-        TimeElapsedColumn(),
-        TimeRemainingColumn(),
-        disable=not show_progress,
-    ) as progress:
+    with rollout_progress(show_progress) as progress:
         overall = progress.add_task(f"cells 0/{len(todo)}", total=cfg.rollouts * len(todo))
         for i, (cell, key) in enumerate(todo):
             run_cell(cell, cfg, files, key, progress)

@@ -69,6 +69,18 @@ def needs_working_stand_in(ctrl: Controller, handover: str) -> bool:
     return handover != "start" and not getattr(ctrl, "drives_from_start", False)
 
 
+def rollout_progress(show: bool) -> Progress:
+    """A rich progress display counting rollouts (one bar per task)."""
+    return Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total} rollouts"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        disable=not show,
+    )
+
+
 def run_rollouts(
     controller: str,
     scenario: str | Scenario,
@@ -109,15 +121,7 @@ def run_rollouts(
         qpos_all = np.zeros((rollouts, steps + 1, 19), dtype=np.float32)
         ball_all = np.zeros((rollouts, steps + 1), dtype=bool)
     t0 = time.perf_counter()
-    own = Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        TextColumn("{task.completed}/{task.total} rollouts"),
-        TimeElapsedColumn(),
-        TimeRemainingColumn(),
-        disable=not show_progress,
-        transient=False,
-    )
+    own = rollout_progress(show_progress)
     with (own if progress is None else contextlib.nullcontext(progress)) as progress:
         task = progress.add_task(f"{controller} on {scenario}", total=rollouts)
         for start in range(0, rollouts, batch):
