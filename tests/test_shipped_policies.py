@@ -9,7 +9,7 @@ from gyf.evaluation.runner import run_rollouts
 from gyf.tasks.fall_env import EnvCfg
 
 # name -> (training scenario recorded in the policy, a scenario to smoke-test it on)
-SHIPPED = {"transition": ("train", "drop"), "recovery": ("train_recovery", "reversed")}
+SHIPPED = {"transition": ("train", "drop"), "recovery": ("train_recovery", "reversed"), "standing": ("train_standing", "standup")}
 
 
 @pytest.mark.parametrize("name", sorted(SHIPPED))
