@@ -53,7 +53,7 @@ class EvalCmd:
 class SuiteCmd:
     """Every evaluation scenario with every listed controller; writes a markdown table."""
 
-    controllers: tuple[str, ...] = ("damping", "hold", "transition")
+    controllers: tuple[str, ...] = ("damping", "standing", "transition", "gyf")
     scenarios: tuple[str, ...] = ("stage", "ball", "drop")
     rollouts: int = 5000
     seed: int = 0
