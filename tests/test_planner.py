@@ -34,7 +34,7 @@ from gyf.tasks.scenarios import get_scenario
 # regular pose held by PD is knocked over by the ball, so the rollouts fall.
 TINY = PlannerDataCfg(
     rollouts=6, num_envs=4, nthread=1, working="hold-regular", recovery="hold-reversed", working_s=0.2, horizon_s=0.8,
-    ball_probability=0.75,
+    ball_probability=0.75, drop_fraction=0.0,
 )
 
 
@@ -305,3 +305,13 @@ def test_train_planner_bad_input_is_one_line(args, needle, tmp_path):
     )  # fmt: skip
     lines = p.stderr.strip().splitlines()
     assert p.returncode == 2 and len(lines) == 1 and needle in lines[0], p.stderr
+
+
+def test_drop_starts_are_labelled_falling_from_the_first_step():
+    ds = collect(replace(TINY, rollouts=4, drop_fraction=0.5), show_progress=False)
+    firsts = [int(np.flatnonzero(ds.rollout == r)[0]) for r in range(ds.num_rollouts)]
+    # Two rollouts from the standing-up scenario, then two drops (in the air, never the working policy).
+    assert [int(ds.sigma[i]) for i in firsts] == [Skill.WORKING, Skill.WORKING, Skill.TRANSITION, Skill.TRANSITION]
+    drops = np.isin(ds.rollout, [2, 3])
+    assert (ds.sigma[drops] != Skill.WORKING).all()
+    assert not ds.rollout_ball[2:].any()

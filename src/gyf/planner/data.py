@@ -37,7 +37,7 @@ from gyf.errors import UserError
 from gyf.evaluation.metrics import kinematic_acc
 from gyf.planner.rules import NUM_SKILLS, LabelStateMachine, Skill
 from gyf.sim.arrays import vec_norm
-from gyf.sim.batch_sim import BatchSim
+from gyf.sim.batch_sim import CONTROL_DT_S, BatchSim
 from gyf.sim.randomization import RandomizationCfg
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.modes import Mode
@@ -70,6 +70,10 @@ class PlannerDataCfg:
     horizon_s: float = PLANNER_HORIZON_S
     """Time after the ball before a rollout is cut."""
     ball_probability: float = PLANNER_BALL_PROBABILITY
+    drop_fraction: float = 0.2
+    """Share of the rollouts that start as the ``drop`` scenario does (in the air, any orientation),
+    labelled falling from the first step. Ours, not the paper's: with falls from standing only,
+    the planner kept the working policy through a drop until the impact."""
     height_input_noise_m: float = 0.02
     """Std of the Gaussian noise on the previous-height input (about the planner's expected error)."""
     noise: bool = True
@@ -153,18 +157,36 @@ def collect(cfg: PlannerDataCfg, show_progress: bool = True) -> PlannerDataset:
         raise UserError("--collect.rollouts, --collect.num-envs and --collect.nthread must be positive")
     if not 0.0 <= cfg.ball_probability <= 1.0:
         raise UserError(f"--collect.ball-probability must be in [0, 1], got {cfg.ball_probability}")
+    if not 0.0 <= cfg.drop_fraction < 1.0:
+        raise UserError(f"--collect.drop-fraction must be in [0, 1), got {cfg.drop_fraction}")
     sc = dataclasses.replace(
         get_scenario("planner"), working_s=cfg.working_s, horizon_s=cfg.horizon_s, disturbance_probability=cfg.ball_probability
     )
-    n = min(cfg.num_envs, cfg.rollouts)
+    drops = int(round(cfg.drop_fraction * cfg.rollouts))
+    t0 = time.perf_counter()
+    parts = [_collect_pass(cfg, sc, cfg.rollouts - drops, cfg.seed, falling=False, show_progress=show_progress)]
+    if drops:
+        drop_sc = dataclasses.replace(get_scenario("drop"), horizon_s=cfg.horizon_s)
+        parts.append(_collect_pass(cfg, drop_sc, drops, cfg.seed + 1, falling=True, show_progress=show_progress))
+    rollouts = [r for p in parts for r in p[0]]
+    ball = np.concatenate([p[1] for p in parts])
+    end = np.concatenate([p[2] for p in parts]).astype(np.int8)
+    discarded = sum(p[3] for p in parts)
+    wall = time.perf_counter() - t0
+    return _assemble(rollouts, ball, end, cfg, discarded, wall, int(round(cfg.working_s / CONTROL_DT_S)))
+
+
+def _collect_pass(cfg: PlannerDataCfg, sc, rollouts: int, seed: int, falling: bool, show_progress: bool):
+    """``rollouts`` labelled rollouts of scenario ``sc``; returns (rollouts, ball (R,), end (R,), dropped)."""
+    n = min(cfg.num_envs, rollouts)
     env_cfg = EnvCfg(n, cfg.action_delay_s, cfg.nthread, NoiseCfg(enabled=cfg.noise), RandomizationCfg(enabled=cfg.randomize))
-    env = FallEnv(sc, env_cfg, cfg.seed)
+    env = FallEnv(sc, env_cfg, seed)
     controllers = (
         make_controller(cfg.working, n, cfg.working_checkpoint),
         make_controller(cfg.transition, n, cfg.transition_checkpoint),
         make_controller(cfg.recovery, n, cfg.recovery_checkpoint),
     )
-    height_rng = np.random.default_rng([cfg.seed, 1])  # apart from the env's stream
+    height_rng = np.random.default_rng([seed, 1])  # apart from the env's stream
     max_steps = env.horizon_steps
     buf = _RolloutBuffer(n, max_steps)
     labels = LabelStateMachine(n)
@@ -172,7 +194,7 @@ def collect(cfg: PlannerDataCfg, show_progress: bool = True) -> PlannerDataset:
     obs = env.reset()
     for c in controllers:
         c.reset(everyone)
-    labels.reset(everyone)
+    labels.reset(everyone, falling)
     t = np.zeros(n, dtype=np.int64)  # steps recorded in each environment's current rollout
     running = np.ones(n, dtype=bool)  # False once no more rollouts are needed from an environment
     fresh = np.ones(n, dtype=bool)
@@ -182,9 +204,8 @@ def collect(cfg: PlannerDataCfg, show_progress: bool = True) -> PlannerDataset:
     done_rollouts: list[dict[str, np.ndarray]] = []
     ball, end = [], []
     discarded = 0
-    t0 = time.perf_counter()
     with Progress(
-        TextColumn("planner data"),
+        TextColumn("planner data" + (" (drops)" if falling else "")),
         BarColumn(),
         MofNCompleteColumn(),
         TextColumn("rollouts"),
@@ -192,8 +213,8 @@ def collect(cfg: PlannerDataCfg, show_progress: bool = True) -> PlannerDataset:
         TimeRemainingColumn(),
         disable=not show_progress,
     ) as progress:
-        bar = progress.add_task("collect", total=cfg.rollouts)
-        while len(done_rollouts) < cfg.rollouts:
+        bar = progress.add_task("collect", total=rollouts)
+        while len(done_rollouts) < rollouts:
             mode = env.modes()
             h = com_height_m(env.sim)
             prev_h = np.where(fresh, h, prev_h)
@@ -218,27 +239,26 @@ def collect(cfg: PlannerDataCfg, show_progress: bool = True) -> PlannerDataset:
             dropped = running & out.unstable  # already reset by the env
             discarded += int(dropped.sum())
             for i in np.flatnonzero(finished):
-                if len(done_rollouts) < cfg.rollouts:
+                if len(done_rollouts) < rollouts:
                     done_rollouts.append(buf.rollout(i, int(t[i])))
                     ball.append(bool(env.ball_launch_step[i] > 0))
                     end.append(END_SETTLED_REGULAR if lab.done[i] else END_TIME_CAP)
             progress.update(bar, completed=len(done_rollouts))
             free = np.flatnonzero(finished | dropped)
             if free.size:
-                still_needed = cfg.rollouts - len(done_rollouts) - int((running & ~(finished | dropped)).sum())
+                still_needed = rollouts - len(done_rollouts) - int((running & ~(finished | dropped)).sum())
                 restart, stop = free[: max(still_needed, 0)], free[max(still_needed, 0) :]
                 running[stop] = False
                 if restart.size:
                     obs = env.reset(restart)
                     for c in controllers:
                         c.reset(restart)
-                    labels.reset(restart)
+                    labels.reset(restart, falling)
                     t[restart] = 0
                     fresh[restart] = True
                     stood[restart] = False
                     peak_acc[restart] = 0.0
-    wall = time.perf_counter() - t0
-    return _assemble(done_rollouts, np.array(ball), np.array(end, dtype=np.int8), cfg, discarded, wall, env.disturbance_step)
+    return done_rollouts, np.array(ball, dtype=bool), np.array(end, dtype=np.int8), discarded
 
 
 def _assemble(rollouts, ball, end, cfg: PlannerDataCfg, discarded: int, wall_s: float, ball_step: int) -> PlannerDataset:

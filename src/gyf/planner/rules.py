@@ -105,11 +105,11 @@ class LabelStateMachine:
         self.reversed_steps = np.zeros(num_envs, dtype=np.int64)
         self.regular_steps = np.zeros(num_envs, dtype=np.int64)
 
-    def reset(self, ids: np.ndarray) -> None:
-        """New rollouts in ``ids``: working policy, cmd 0."""
+    def reset(self, ids: np.ndarray, falling: bool = False) -> None:
+        """New rollouts in ``ids``: cmd 0, the working policy, or (``falling``, a start in the air) the transition controller."""
         self.cmd[ids] = 0
-        self.sigma[ids] = Skill.WORKING
-        self.fallen[ids] = False
+        self.sigma[ids] = Skill.TRANSITION if falling else Skill.WORKING
+        self.fallen[ids] = falling
         self.reversed_steps[ids] = 0
         self.regular_steps[ids] = 0
 
