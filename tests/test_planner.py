@@ -314,4 +314,6 @@ def test_drop_starts_are_labelled_falling_from_the_first_step():
     assert [int(ds.sigma[i]) for i in firsts] == [Skill.WORKING, Skill.WORKING, Skill.TRANSITION, Skill.TRANSITION]
     drops = np.isin(ds.rollout, [2, 3])
     assert (ds.sigma[drops] != Skill.WORKING).all()
+    # The first step switches away from the working policy a fresh Guardian starts with.
+    assert [int(ds.prev_sigma[i]) for i in firsts[2:]] == [Skill.WORKING, Skill.WORKING]
     assert not ds.rollout_ball[2:].any()

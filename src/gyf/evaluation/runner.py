@@ -31,6 +31,7 @@ from gyf.controllers.registry import make_controller
 from gyf.evaluation.metrics import MetricAccumulator, kinematic_acc, non_foot_contact_force
 from gyf.robot.go1_model import PHYSICS_DT_S
 from gyf.sim.batch_sim import CONTROL_DT_S, SUBSTEPS
+from gyf.planner.rules import Skill
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.modes import MODE_NAMES, Mode
 from gyf.tasks.scenarios import Scenario, get_scenario
@@ -134,10 +135,15 @@ def run_rollouts(
             acc = MetricAccumulator(batch, steps, SUBSTEPS, PHYSICS_DT_S, env.sim.body_mass[:, env.sim.trunk_id].copy())
             bad = np.zeros(batch, dtype=bool)
             standing_by = np.zeros(batch, dtype=bool)
+            falling = np.ones(batch, dtype=bool)
             if record_states:
                 qpos_all[sl, 0], ball_all[sl, 0] = env.sim.qpos[:k, :19], ~env.ball_gone[:k]
             for step in range(steps):
                 cmd = ctrl.act(obs)
+                # The paper reports peaks "when falling": once a guardian has chosen its recovery
+                # controller the fall is over, and turning over is not counted as part of it.
+                if hasattr(ctrl, "last_choice"):
+                    falling &= ctrl.last_choice != Skill.RECOVERY
                 if working_ctrl is not None and not env.active.all():
                     cmd = mix_commands(env.active, cmd, working_ctrl.act(obs))
                 out = env.step(cmd)
@@ -146,7 +152,7 @@ def run_rollouts(
                     kinematic_acc(r.base_acc_w),
                     non_foot_contact_force(r.contact_w, env.sim.non_foot_body_ids),
                     r.torque,
-                    out.active | env.active,  # from the handover step on (the ball's first contact)
+                    (out.active | env.active) & falling,  # from the handover step on (the ball's first contact)
                 )
                 bad |= out.unstable
                 obs = out.obs_history

@@ -106,9 +106,10 @@ class LabelStateMachine:
         self.regular_steps = np.zeros(num_envs, dtype=np.int64)
 
     def reset(self, ids: np.ndarray, falling: bool = False) -> None:
-        """New rollouts in ``ids``: cmd 0, the working policy, or (``falling``, a start in the air) the transition controller."""
+        """New rollouts in ``ids``: cmd 0, the working policy as the previous choice (as a fresh
+        Guardian has it), and (``falling``: a start in the air) the transition controller as target."""
         self.cmd[ids] = 0
-        self.sigma[ids] = Skill.TRANSITION if falling else Skill.WORKING
+        self.sigma[ids] = Skill.WORKING
         self.fallen[ids] = falling
         self.reversed_steps[ids] = 0
         self.regular_steps[ids] = 0
