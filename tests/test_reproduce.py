@@ -180,7 +180,8 @@ def test_reproduce_end_to_end_then_resumes_with_only_the_new_cell(tmp_path, dev_
             # ours and the paper's, three times, then the final modes and the unstable count
             assert re.search(rf"^\| {sc} \| {label} \| `{c}` \| {ROLLOUTS} \|( ({STAT}|-) \| {STAT} \|){{3}} .*% \| \d+ \|$", report, re.M), (sc, c)
         for label in ("Standing", "Damping"):
-            assert re.search(rf"^\| {sc} \| {label} \|( {PCT} \|){{6}}$", report, re.M), (sc, label)
+            # "-": a zero baseline (the random test planner may choose recovery before the handover)
+            assert re.search(rf"^\| {sc} \| {label} \|( ({PCT}|-) \|){{6}}$", report, re.M), (sc, label)
     for a in RELEASE_PITCHES_DEG:
         for c, label in methods:
             assert re.search(rf"^\| {a}° \| {label} \| `{c}` \| ({STAT}|-) \| [\d.]+ \| ({STAT}|-) \| [\d.]+ \|", report, re.M), (a, c)

@@ -178,9 +178,10 @@ def phase_regions(th: ModeThresholds = ModeThresholds()) -> list[plots.Region]:
 # --- pure analysis (tests/test_reproduce.py checks these by hand) --------------------------
 
 
-def reduction_pct(ours: float, baseline: float) -> float:
-    """How much lower ``ours`` is than ``baseline``, in percent of the baseline (negative = lower)."""
-    return 100.0 * (ours - baseline) / baseline
+def reduction_pct(ours: float, baseline: float) -> float | None:
+    """How much lower ``ours`` is than ``baseline``, in percent of the baseline (negative = lower);
+    None for a zero baseline (nothing counted, e.g. a guardian that chose recovery at once)."""
+    return None if baseline == 0 else 100.0 * (ours - baseline) / baseline
 
 
 def phase_coordinates(qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -136,14 +136,17 @@ def run_rollouts(
             bad = np.zeros(batch, dtype=bool)
             standing_by = np.zeros(batch, dtype=bool)
             falling = np.ones(batch, dtype=bool)
+            fell = np.zeros(batch, dtype=bool)
             if record_states:
                 qpos_all[sl, 0], ball_all[sl, 0] = env.sim.qpos[:k, :19], ~env.ball_gone[:k]
             for step in range(steps):
                 cmd = ctrl.act(obs)
-                # The paper reports peaks "when falling": once a guardian has chosen its recovery
-                # controller the fall is over, and turning over is not counted as part of it.
+                # The paper reports peaks "when falling": once a guardian, after a fall (its transition
+                # controller chosen), chooses its recovery controller, the fall is over, and turning
+                # over is not counted as part of it.
                 if hasattr(ctrl, "last_choice"):
-                    falling &= ctrl.last_choice != Skill.RECOVERY
+                    fell |= ctrl.last_choice == Skill.TRANSITION
+                    falling &= ~(fell & (ctrl.last_choice == Skill.RECOVERY))
                 if working_ctrl is not None and not env.active.all():
                     cmd = mix_commands(env.active, cmd, working_ctrl.act(obs))
                 out = env.step(cmd)
