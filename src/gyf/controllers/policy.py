@@ -68,14 +68,19 @@ def shipped_policy_path(name: str) -> Path:
     return Path(str(resources.files("gyf") / "policies" / f"{name}.pt"))
 
 
+def read_torch_file(path: Path, kind: str):
+    """The object saved in a torch file; a missing or unreadable one is one ``PolicyLoadError`` line."""
+    if not path.is_file():
+        raise PolicyLoadError(f"{kind} file {str(path)!r} not found")
+    try:
+        return torch.load(path, weights_only=False, map_location="cpu")
+    except Exception as e:  # noqa: BLE001 - any unreadable file is reported the same way
+        raise PolicyLoadError(f"cannot read {kind} file {str(path)!r}: {e}") from None
+
+
 def load_actor(path: Path) -> tuple[ActorNet, dict]:
     """Load a policy file or a training checkpoint; checks it fits the 138 -> 12 task."""
-    if not path.is_file():
-        raise PolicyLoadError(f"policy file {str(path)!r} not found")
-    try:
-        data = torch.load(path, weights_only=False, map_location="cpu")
-    except Exception as e:  # noqa: BLE001 - any unreadable file is reported the same way
-        raise PolicyLoadError(f"cannot read policy file {str(path)!r}: {e}") from None
+    data = read_torch_file(path, "policy")
     if isinstance(data, dict) and "actor_state_dict" in data:
         data = policy_file_from_checkpoint(data, command="(training checkpoint)")
     if not isinstance(data, dict) or "actor" not in data:

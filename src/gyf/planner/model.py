@@ -18,6 +18,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from gyf.controllers.policy import read_torch_file
 from gyf.errors import PolicyLoadError
 from gyf.planner.rules import NUM_SKILLS
 from gyf.tasks.observations import OBS_HISTORY_DIM
@@ -95,12 +96,7 @@ def planner_record(net: PlannerNet, **info) -> dict:
 
 def load_planner(path: Path) -> tuple[PlannerNet, dict]:
     """A planner file written by ``gyf train planner``; checks it fits the 145 -> 3 + 1 task."""
-    if not path.is_file():
-        raise PolicyLoadError(f"planner file {str(path)!r} not found")
-    try:
-        data = torch.load(path, weights_only=False, map_location="cpu")
-    except Exception as e:  # noqa: BLE001 - any unreadable file is reported the same way
-        raise PolicyLoadError(f"cannot read planner file {str(path)!r}: {e}") from None
+    data = read_torch_file(path, "planner")
     if not isinstance(data, dict) or "state_dict" not in data or "hidden_dims" not in data:
         raise PolicyLoadError(f"{str(path)!r} is not a gyf planner file")
     if data.get("input_dim") != PLANNER_INPUT_DIM:
