@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from gyf.evaluation.metrics import MetricAccumulator, jerk_magnitude, kinematic_acc, non_foot_contact_force
+from gyf.evaluation.metrics import MetricAccumulator, ground_contact_force, jerk_magnitude, kinematic_acc
 
 
 def test_kinematic_acc_removes_the_accelerometer_gravity():
@@ -20,12 +20,11 @@ def test_jerk_is_backward_difference_over_dt():
     np.testing.assert_allclose(jerk, [[5.0 / 0.005, 0.0, 5.0 / 0.005]])
 
 
-def test_contact_force_sums_body_magnitudes_except_feet():
-    contact = np.zeros((1, 2, 4, 3))
-    contact[0, 0, 1] = [3.0, 0.0, 4.0]  # |F| = 5 on a non-foot body
-    contact[0, 0, 2] = [0.0, 0.0, 12.0]  # 12 on another non-foot body
-    contact[0, 0, 3] = [0.0, 0.0, 100.0]  # a foot: ignored
-    f = non_foot_contact_force(contact, np.array([1, 2]))
+def test_contact_force_sums_body_magnitudes():
+    ground = np.zeros((1, 2, 3, 3))
+    ground[0, 0, 0] = [3.0, 0.0, 4.0]  # |F| = 5 on one body
+    ground[0, 0, 2] = [0.0, 0.0, -12.0]  # 12 on another
+    f = ground_contact_force(ground)
     np.testing.assert_allclose(f, [[17.0, 0.0]])
 
 

@@ -141,3 +141,35 @@ def test_damping_switch_waits_for_the_action_delay():
     sim.batch.forward()
     second = sim.step(target[None], kp_scale=np.zeros(1))
     np.testing.assert_allclose(second.torque[0, 0], -0.5 * np.ones(12), rtol=1e-6)
+
+
+def test_ground_contact_sensor_carries_the_weight_of_a_robot_on_its_back():
+    sim = BatchSim(SimCfg(num_envs=1))
+    qpos = sim.model.qpos0.copy()[None]
+    qpos[0, 2] = 0.2
+    qpos[0, 3:7] = (0.0, 1.0, 0.0, 0.0)  # upside down: feet in the air, the back on the floor
+    qpos[0, 7:19] = REGULAR.q
+    sim.set_state(np.arange(1), qpos, np.zeros((1, sim.model.nv)), REGULAR.q[None])
+    rec = hold(sim, REGULAR.q, 100)  # 2 s to settle
+    ground = rec.ground_contact_w[0, -1]  # (B, 3): the force each body exerts on the ground
+    np.testing.assert_allclose(ground[:, 2].sum(), -12.744 * 9.81, rtol=0.01)
+    # Nothing but the ground touches: the sensor agrees with MuJoCo's total on each body.
+    np.testing.assert_allclose(-ground, rec.contact_w[0, -1, sim.sensed_body_ids], atol=1e-6)
+    assert np.abs(rec.contact_w[0, -1, sim.foot_body_ids]).max() < 1e-9
+
+
+def test_the_ball_blow_is_a_contact_but_not_a_ground_contact():
+    sim = BatchSim(SimCfg(num_envs=1, scene=SceneCfg(ball=True)))
+    start(sim, REGULAR.height_m + 0.01, REGULAR)
+    hold(sim, REGULAR.q, 25)  # settle on the feet
+    trunk = sim.qpos[0, :3].copy()
+    sim.launch_ball(np.arange(1), (trunk + [0.0, 0.4, 0.0])[None], np.array([[0.0, -4.0, 0.0]]))
+    hit = None
+    for _ in range(10):
+        rec = sim.step(np.tile(REGULAR.q, (1, 1)))
+        ball_on_trunk = np.linalg.norm(rec.contact_w[0, :, sim.trunk_id], axis=-1)
+        if ball_on_trunk.max() > 100.0:
+            hit = rec
+            break
+    assert hit is not None, "the ball never hit the trunk"
+    np.testing.assert_allclose(hit.ground_contact_w[0], 0.0, atol=1e-9)

@@ -3,8 +3,12 @@
 Per rollout, over the steps the controller under test drives (from the scenario's
 handover to the end):
 
-* peak contact force (N): max over substeps of the total contact force on the
-  robot's rigid bodies except the feet, sum over bodies of |F_contact,b|;
+* peak contact force (N): max over substeps of the total contact force between the
+  ground (floor, stage) and the robot's rigid bodies except the feet, sum over bodies
+  of |F_ground,b|. The ball's own blow is not counted: the paper's safety terms are about
+  "collisions between the robot's rigid components (excluding its feet) and the flat
+  ground", and its ball-scenario spread (769 ± 971 N for GYF) leaves no room for a
+  10 kg ball's impact, which every rollout receives;
 * peak base jerk (m/s³): max |a_t - a_{t-1}| / dt of the trunk CoM acceleration;
 * peak base net force (N): max |a_t| * m_trunk;
 * peak base acceleration (m/s²): max |a_t|.
@@ -29,9 +33,9 @@ def kinematic_acc(framelinacc_w: np.ndarray) -> np.ndarray:
     return framelinacc_w + GRAVITY_W
 
 
-def non_foot_contact_force(contact_w: np.ndarray, non_foot_body_ids: np.ndarray) -> np.ndarray:
-    """Total contact force on the non-foot robot bodies: (n, S, nbody, 3) -> (n, S)."""
-    return vec_norm(contact_w[:, :, non_foot_body_ids]).sum(axis=-1)
+def ground_contact_force(ground_contact_w: np.ndarray) -> np.ndarray:
+    """Total ground contact force on the non-foot bodies: (n, S, B, 3) -> (n, S)."""
+    return vec_norm(ground_contact_w).sum(axis=-1)
 
 
 def jerk_magnitude(acc: np.ndarray, prev_acc: np.ndarray, dt_s: float) -> np.ndarray:

@@ -28,7 +28,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, Ti
 
 from gyf.controllers.base import Controller, mix_commands
 from gyf.controllers.registry import make_controller
-from gyf.evaluation.metrics import MetricAccumulator, kinematic_acc, non_foot_contact_force
+from gyf.evaluation.metrics import MetricAccumulator, ground_contact_force, kinematic_acc
 from gyf.robot.go1_model import PHYSICS_DT_S
 from gyf.sim.batch_sim import CONTROL_DT_S, SUBSTEPS
 from gyf.planner.rules import Skill
@@ -153,7 +153,7 @@ def run_rollouts(
                 r = out.record
                 acc.update(
                     kinematic_acc(r.base_acc_w),
-                    non_foot_contact_force(r.contact_w, env.sim.non_foot_body_ids),
+                    ground_contact_force(r.ground_contact_w),
                     r.torque,
                     (out.active | env.active) & falling,  # from the handover step on (the ball's first contact)
                 )

@@ -101,15 +101,21 @@ def _actuators_xml() -> str:
     return "\n".join(lines)
 
 
-# Bodies whose CoM acceleration is sensed, in sensordata order: trunk first, then each leg's
-# hip, thigh and calf (the safety rewards need every non-foot body's net force).
+# The non-foot bodies, in sensordata order: trunk first, then each leg's hip, thigh and calf.
+# Each has a CoM accelerometer (the safety rewards need every non-foot body's net force) and,
+# after all accelerometers, a sensor of its contact force with the ground (floor and stage: the
+# world body's geoms), which the contact-force metric uses: the ball and self-contacts are not
+# ground impacts.
 SENSED_BODIES = ("trunk",) + tuple(f"{leg}_{part}" for leg in c.LEG_NAMES for part in ("hip", "thigh", "calf"))
 
 
 def _sensors_xml() -> str:
-    return "\n".join(
-        f'    <framelinacc name="{b}_linacc" objtype="site" objname="{b}_com"/>' for b in SENSED_BODIES
-    )
+    acc = [f'    <framelinacc name="{b}_linacc" objtype="site" objname="{b}_com"/>' for b in SENSED_BODIES]
+    ground = [
+        f'    <contact name="{b}_ground" body1="{b}" body2="world" num="1" reduce="netforce" data="force"/>'
+        for b in SENSED_BODIES
+    ]
+    return "\n".join(acc + ground)
 
 
 def go1_xml(scene: SceneCfg = SceneCfg()) -> str:

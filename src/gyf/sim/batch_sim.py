@@ -47,6 +47,8 @@ class StepRecord:
     base_acc_w: (n, S, 3) trunk CoM accelerometer reading (a - g), world frame (m/s²).
     body_acc_w: (n, S, B, 3) the same for every non-foot body (SENSED_BODIES order, trunk first).
     contact_w:  (n, S, nbody, 3) net contact force on each body, world frame (N).
+    ground_contact_w: (n, S, B, 3) contact force between each non-foot body and the ground
+                (floor, stage), as MuJoCo's contact sensor reports it (body on ground; N).
     torque:     (n, S, 12) joint torques (N·m).
     unstable:   (n,) True where the simulation went unstable during the step.
     """
@@ -54,6 +56,7 @@ class StepRecord:
     base_acc_w: np.ndarray
     body_acc_w: np.ndarray
     contact_w: np.ndarray
+    ground_contact_w: np.ndarray
     torque: np.ndarray
     unstable: np.ndarray
 
@@ -197,11 +200,13 @@ class BatchSim:
         bad_state |= np.abs(self.qvel[:, self.robot_qvel]).max(axis=1) > DIVERGED_QVEL
         unstable = (warn > self._warn_total) | bad_state
         self._warn_total = warn
-        body_acc = out["sensordata"].reshape(self.n, SUBSTEPS, len(SENSED_BODIES), 3).copy()
+        sensed = out["sensordata"].reshape(self.n, SUBSTEPS, 2, len(SENSED_BODIES), 3)
+        body_acc = sensed[:, :, 0].copy()
         return StepRecord(
             base_acc_w=body_acc[:, :, 0],
             body_acc_w=body_acc,
             contact_w=out["cfrc_ext"][:, :, :, 3:6].copy(),
+            ground_contact_w=sensed[:, :, 1].copy(),
             torque=out["actuator_force"].copy(),
             unstable=unstable,
         )

@@ -15,7 +15,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from gyf.controllers.base import PDCommand
-from gyf.evaluation.metrics import jerk_magnitude, kinematic_acc, non_foot_contact_force
+from gyf.evaluation.metrics import ground_contact_force, jerk_magnitude, kinematic_acc
 from gyf.robot.go1_model import PHYSICS_DT_S
 from gyf.sim.arrays import vec_norm
 from gyf.sim.batch_sim import CONTROL_DT_S
@@ -214,7 +214,6 @@ class RLTask:
 
     def _track_safety(self, rec, stable: np.ndarray) -> None:
         """Running peaks of the evaluation's safety metrics over each episode."""
-        sim = self.env.sim
         base_acc = kinematic_acc(rec.base_acc_w)
         jerk = jerk_magnitude(base_acc, self._prev_acc, PHYSICS_DT_S)
         jerk[self._fresh, 0] = 0.0
@@ -222,7 +221,7 @@ class RLTask:
         self._fresh[:] = False
         np.maximum(self._peak_jerk, np.where(stable, jerk.max(axis=1), 0.0), out=self._peak_jerk)
         np.maximum(self._peak_acc, np.where(stable, vec_norm(base_acc).max(axis=1), 0.0), out=self._peak_acc)
-        contact = non_foot_contact_force(rec.contact_w, sim.non_foot_body_ids)
+        contact = ground_contact_force(rec.ground_contact_w)
         np.maximum(self._peak_contact, np.where(stable, contact.max(axis=1), 0.0), out=self._peak_contact)
 
     def _episode_log(self, ids: np.ndarray, modes: np.ndarray, trunk_mass: np.ndarray) -> dict[str, float]:
