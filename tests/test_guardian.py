@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import torch
 
+from gyf.controllers.base import FallAware
 from gyf.controllers.builtin import HoldController
 from gyf.controllers.guardian import FRESH_HEIGHT_PASSES, Guardian, dispatch
 from gyf.controllers.policy import shipped_policy_path
@@ -114,6 +115,22 @@ def test_cmd_2_after_the_reversed_mode_is_seen_for_the_settle_time():
     assert g.cmd[0] == 2  # latched while the recovery turns the robot over
     g.reset(np.arange(1))  # back to work: cmd 0, the working policy, a fresh height
     assert g.cmd[0] == 0 and g.last_choice[0] == Skill.WORKING and g.height_est_m[0] == INITIAL_HEIGHT_M
+
+
+def test_the_fall_is_over_at_the_first_recovery_choice_after_a_transition():
+    # env 0: work, transition, recovery (over from here), transition again (still over);
+    # env 1: recovery with no fall before it (never over); env 2: transition, work, recovery.
+    script = [([0, 2, 1], [0.5] * 3), ([1, 2, 0], [0.5] * 3), ([2, 0, 0], [0.5] * 3), ([1, 0, 2], [0.5] * 3)]
+    g, _ = guardian(ScriptedPlanner(script), 3)
+    assert isinstance(g, FallAware) and not isinstance(HoldController(1, Mode.REGULAR), FallAware)
+    g.reset(np.arange(3))
+    over = []
+    for _ in range(4):
+        g.act(obs(3))
+        over.append(g.fall_over().copy())
+    np.testing.assert_array_equal(over, [[0, 0, 0], [0, 0, 0], [1, 0, 0], [1, 0, 1]])
+    g.reset(np.array([0]))  # a new episode
+    np.testing.assert_array_equal(g.fall_over(), [0, 0, 1])
 
 
 def test_reversed_before_the_fall_does_not_raise_the_command():

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -30,6 +30,14 @@ class Controller(Protocol):
 
     def act(self, obs_history: np.ndarray) -> PDCommand:
         """obs_history: (n, 138) = [o_{k-2}, o_{k-1}, o_k] -> the command for step k."""
+
+
+@runtime_checkable
+class FallAware(Protocol):
+    """A controller that can tell when a fall it handled is over (the Guardian, from its planner)."""
+
+    def fall_over(self) -> np.ndarray:
+        """(n,) bool after ``act``: the fall is over (the evaluation's "when falling" peaks stop)."""
 
 
 def mix_commands(use_first: np.ndarray, first: PDCommand, second: PDCommand) -> PDCommand:

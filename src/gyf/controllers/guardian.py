@@ -51,7 +51,9 @@ class Guardian:
     """Planner + (working, transition, recovery) behind the Controller interface.
 
     After each ``act``: last_choice (n,) int the skill that drove, cmd (n,) int the command
-    the planner saw, height_est_m (n,) its CoM height estimate.
+    the planner saw, height_est_m (n,) its CoM height estimate. ``fall_over()`` is True from
+    the first step the planner chooses recovery after it has chosen the transition controller:
+    turning over after a fall is not part of the fall.
     """
 
     drives_from_start = True
@@ -69,6 +71,11 @@ class Guardian:
         self.height_est_m = np.full(num_envs, INITIAL_HEIGHT_M)
         self.reversed_steps = np.zeros(num_envs, dtype=np.int64)
         self.fresh = np.ones(num_envs, dtype=bool)
+        self.fell = np.zeros(num_envs, dtype=bool)
+        self._fall_over = np.zeros(num_envs, dtype=bool)
+
+    def fall_over(self) -> np.ndarray:
+        return self._fall_over
 
     def reset(self, ids: np.ndarray) -> None:
         self.cmd[ids] = 0
@@ -76,6 +83,8 @@ class Guardian:
         self.height_est_m[ids] = INITIAL_HEIGHT_M
         self.reversed_steps[ids] = 0
         self.fresh[ids] = True
+        self.fell[ids] = False
+        self._fall_over[ids] = False
         for ctrl in self.controllers:
             ctrl.reset(ids)
 
@@ -90,4 +99,6 @@ class Guardian:
         logits, height_m = self.planner(planner_input(obs_history, self.cmd, self.height_est_m, self.last_choice))
         self.last_choice = np.argmax(logits, axis=1).astype(np.int64)
         self.height_est_m = np.asarray(height_m, dtype=np.float64)
+        self.fell |= self.last_choice == Skill.TRANSITION
+        self._fall_over |= self.fell & (self.last_choice == Skill.RECOVERY)
         return dispatch(self.last_choice, self.controllers, obs_history)

@@ -26,12 +26,11 @@ from typing import Mapping
 import numpy as np
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-from gyf.controllers.base import Controller, mix_commands
+from gyf.controllers.base import Controller, FallAware, mix_commands
 from gyf.controllers.registry import make_controller
 from gyf.evaluation.metrics import MetricAccumulator, ground_contact_force, kinematic_acc
 from gyf.robot.go1_model import PHYSICS_DT_S
 from gyf.sim.batch_sim import CONTROL_DT_S, SUBSTEPS
-from gyf.planner.rules import Skill
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.modes import MODE_NAMES, Mode
 from gyf.tasks.scenarios import Scenario, get_scenario
@@ -136,17 +135,14 @@ def run_rollouts(
             bad = np.zeros(batch, dtype=bool)
             standing_by = np.zeros(batch, dtype=bool)
             falling = np.ones(batch, dtype=bool)
-            fell = np.zeros(batch, dtype=bool)
             if record_states:
                 qpos_all[sl, 0], ball_all[sl, 0] = env.sim.qpos[:k, :19], ~env.ball_gone[:k]
             for step in range(steps):
                 cmd = ctrl.act(obs)
-                # The paper reports peaks "when falling": once a guardian, after a fall (its transition
-                # controller chosen), chooses its recovery controller, the fall is over, and turning
-                # over is not counted as part of it.
-                if hasattr(ctrl, "last_choice"):
-                    fell |= ctrl.last_choice == Skill.TRANSITION
-                    falling &= ~(fell & (ctrl.last_choice == Skill.RECOVERY))
+                # The paper reports peaks "when falling": a controller that knows when the fall is
+                # over (a guardian choosing recovery) ends the peaks there.
+                if isinstance(ctrl, FallAware):
+                    falling = ~ctrl.fall_over()
                 if working_ctrl is not None and not env.active.all():
                     cmd = mix_commands(env.active, cmd, working_ctrl.act(obs))
                 out = env.step(cmd)
