@@ -18,10 +18,12 @@ once the planner detects the fall the robot stays in damping); with ``plain_damp
 ``gyf suite``).
 
 Every (controller, scenario) pair is a cell, run once by ``run_rollouts`` into
-``DIR/cells/<scenario>/<controller>/`` (``rollouts.csv``, ``summary.json``, ``series.npz``, with
-recorded states also ``states.npz``; ``cell.json`` is written last). A cell whose ``cell.json``
-matches this run's key (rollouts, seed, envs, what is recorded, the sha256 of every policy file
-the cell loads) is read back, not rerun; after a code change delete ``DIR/cells`` to rerun.
+``DIR/cells/<scenario>/<controller>/``: ``summary.json`` and ``reduced.npz``, what the report's
+figures need already averaged over the rollouts (``reduce_cell``), so that a 5000-rollout report
+with its cells stays small enough to commit and resume from; ``cell.json`` is written last. A
+cell whose ``cell.json`` matches this run's key (rollouts, seed, envs, what is recorded, the
+sha256 of every policy file the cell loads) is read back, not rerun; after a code change delete
+``DIR/cells`` to rerun.
 """
 
 from __future__ import annotations
@@ -42,7 +44,7 @@ from gyf.controllers.policy import shipped_policy_path
 from gyf.controllers.registry import GUARDIANS, policies_used
 from gyf.errors import UserError
 from gyf.evaluation import plots
-from gyf.evaluation.runner import rollout_progress, run_rollouts, write_results
+from gyf.evaluation.runner import EvalResult, rollout_progress, run_rollouts
 from gyf.evaluation.suite import PAPER_TABLE_I, PAPER_TABLE_II
 from gyf.robot.go1_model import PHYSICS_DT_S, SceneCfg
 from gyf.sim.batch_sim import CONTROL_DT_S, SUBSTEPS
@@ -61,7 +63,7 @@ from gyf.tasks.scenarios import (
     quat_mul,
 )
 
-CELL_FORMAT = 1  # raised when what a cell stores changes, so old caches rerun
+CELL_FORMAT = 2  # raised when what a cell stores changes, so old caches rerun
 REQUIRED_POLICIES = ("standing", "transition", "recovery", "planner")
 ABLATION_POLICY = "transition_noball"
 # How each policy file is made (the first thing a user sees when one is missing).
@@ -303,6 +305,38 @@ def is_cached(d: Path, key: dict) -> bool:
         return False
 
 
+def reduce_cell(cell: Cell, result: EvalResult) -> dict[str, np.ndarray]:
+    """The cell's figure data, reduced over its stable rollouts.
+
+    With recorded states: ``phase`` (K + 1, 2) the mean (thigh, g_z) trajectory. On ``ball3``
+    also, from the ball's launch, ``launch_{contact,torque}_{mean,std}`` (T,) and
+    ``launch_torque_avg`` (); and from the substep the ball left the scene, over the rollouts
+    where it did, ``after_{contact,torque}_{mean,std}`` (L,), ``after_peak_{mean,std}`` () of each
+    rollout's peak and ``after_rollouts`` ().
+    """
+    out: dict[str, np.ndarray] = {}
+    ok = ~result.unstable
+    if result.states is not None:
+        gz, thigh = phase_coordinates(result.states.qpos)
+        out["phase"] = mean_trajectory(gz, thigh, ok)
+    if cell.scenario.name == BALL3:
+        launch = int(round(cell.scenario.working_s / CONTROL_DT_S)) * SUBSTEPS  # first substep of the ball's flight
+        contact, torque = result.contact_series_n, result.torque_series_nm
+        out["launch_contact_mean"], out["launch_contact_std"] = mean_std(contact[:, launch:], ok)
+        out["launch_torque_mean"], out["launch_torque_std"] = mean_std(torque[:, launch:], ok)
+        out["launch_torque_avg"] = np.array(float(torque[ok, launch:].mean()) if ok.any() else np.nan)
+        start = ball_gone_substep(result.states.ball_present)
+        after = ok & (start >= 0)
+        length = int(round(ABLATION_WINDOW_S / PHYSICS_DT_S))
+        cf = align_from(contact, start, length)  # (N, length), NaN past the rollout's end
+        out["after_contact_mean"], out["after_contact_std"] = mean_std(cf, after)
+        out["after_torque_mean"], out["after_torque_std"] = mean_std(align_from(torque, start, length), after)
+        peaks = np.where(np.isfinite(cf), cf, -np.inf)[after].max(axis=1) if after.any() else np.array([np.nan])
+        out["after_peak_mean"], out["after_peak_std"] = np.array(peaks.mean()), np.array(peaks.std())
+        out["after_rollouts"] = np.array(int(after.sum()))
+    return out
+
+
 def run_cell(cell: Cell, cfg: ReproduceCfg, files: dict[str, Path], key: dict, progress: Progress) -> None:
     """Run the cell's rollouts and write its folder; cell.json last, so an interrupted cell reruns."""
     d = cell.dir(cfg.out)
@@ -315,13 +349,9 @@ def run_cell(cell: Cell, cfg: ReproduceCfg, files: dict[str, Path], key: dict, p
     )
     for task in set(progress.task_ids) - before:
         progress.remove_task(task)
-    write_results(result, d)
-    if result.states is not None:
-        gz, thigh = phase_coordinates(result.states.qpos)
-        np.savez_compressed(
-            d / "states.npz", gravity_z=gz.astype(np.float32), thigh_mean_rad=thigh.astype(np.float32),
-            ball_present=result.states.ball_present, unstable=result.unstable, control_dt_s=CONTROL_DT_S,
-        )
+    d.mkdir(parents=True, exist_ok=True)
+    (d / "summary.json").write_text(json.dumps(result.summary, indent=2) + "\n")
+    np.savez_compressed(d / "reduced.npz", **reduce_cell(cell, result))
     (d / "cell.json").write_text(json.dumps(key, indent=2) + "\n")
 
 
@@ -429,9 +459,7 @@ def phase_plane(cfg: ReproduceCfg) -> str:
         label = METHODS[c][0]
         panels[label] = {}
         for start, sc in PHASE_STARTS.items():
-            d = cfg.out / "cells" / sc.name / c
-            with np.load(d / "states.npz") as f:
-                curve = mean_trajectory(f["gravity_z"], f["thigh_mean_rad"], ~f["unstable"])  # (T, 2)
+            curve = _reduced(cfg.out / "cells" / sc.name / c)["phase"]  # (T, 2)
             panels[label][start] = curve
             t = np.arange(len(curve)) * CONTROL_DT_S
             csv_rows += [[c, start, f"{ti:.2f}", f"{x:.4f}", f"{y:.4f}"] for ti, (x, y) in zip(t, curve)]
@@ -470,9 +498,9 @@ def phase_plane(cfg: ReproduceCfg) -> str:
     return "\n".join(md) + "\n"
 
 
-def _series(d: Path) -> dict[str, np.ndarray]:
-    with np.load(d / "series.npz") as f:
-        return {k: f[k] for k in ("contact_force_n", "torque_magnitude_nm", "unstable")}
+def _reduced(d: Path) -> dict[str, np.ndarray]:
+    with np.load(d / "reduced.npz") as f:
+        return {k: f[k] for k in f.files}
 
 
 Band = tuple[np.ndarray, np.ndarray]  # mean (T,), std (T,)
@@ -497,17 +525,14 @@ def _curves(
 
 
 def contact_torque(cfg: ReproduceCfg, methods: tuple[str, ...]) -> str:
-    launch = int(round(get_scenario(BALL3).working_s / CONTROL_DT_S)) * SUBSTEPS  # first substep of the ball's flight
     contact, torque, rows = {}, {}, []
     for c in methods:
-        s, label = _series(cfg.out / "cells" / BALL3 / c), METHODS[c][0]
-        ok = ~s["unstable"]
-        contact[c] = mean_std(s["contact_force_n"][:, launch:], ok)
-        torque[c] = mean_std(s["torque_magnitude_nm"][:, launch:], ok)
+        r, label = _reduced(cfg.out / "cells" / BALL3 / c), METHODS[c][0]
+        contact[c] = r["launch_contact_mean"], r["launch_contact_std"]
+        torque[c] = r["launch_torque_mean"], r["launch_torque_std"]
         summ = _summary(cfg, c, BALL3)
-        tau = float(s["torque_magnitude_nm"][ok, launch:].mean()) if ok.any() else float("nan")
         peak = _stat(summ, "peak_contact_force_n")
-        rows.append([label, peak, f"{np.nanmax(contact[c][0]):.0f}", f"{tau:.1f}", _modes(summ)])
+        rows.append([label, peak, f"{np.nanmax(contact[c][0]):.0f}", f"{float(r['launch_torque_avg']):.1f}", _modes(summ)])
     t = np.arange(len(next(iter(contact.values()))[0])) * PHYSICS_DT_S
     _curves(
         cfg, "contact_torque_ball3", t, contact, torque, f"ball at 3 m/s, mean ± std of {cfg.rollouts} rollouts",
@@ -543,17 +568,11 @@ def ablation(cfg: ReproduceCfg, notes: list[str]) -> str:
     length = int(round(ABLATION_WINDOW_S / PHYSICS_DT_S))
     contact, torque, rows = {}, {}, []
     for c in ("gyf", "gyf-noball"):
-        d, label = cfg.out / "cells" / BALL3 / c, METHODS[c][0]
-        s = _series(d)
-        with np.load(d / "states.npz") as f:
-            start = ball_gone_substep(f["ball_present"])
-        ok = ~s["unstable"] & (start >= 0)
-        cf = align_from(s["contact_force_n"], start, length)  # (N, length), NaN past the rollout's end
-        contact[c] = mean_std(cf, ok)
-        torque[c] = mean_std(align_from(s["torque_magnitude_nm"], start, length), ok)
-        peaks = np.where(np.isfinite(cf), cf, -np.inf)[ok].max(axis=1) if ok.any() else np.array([np.nan])
-        mean_peak = f"{np.nanmax(contact[c][0]):.0f}"
-        rows.append([label, int(ok.sum()), f"{peaks.mean():.0f} ± {peaks.std():.0f}", mean_peak])
+        r, label = _reduced(cfg.out / "cells" / BALL3 / c), METHODS[c][0]
+        contact[c] = r["after_contact_mean"], r["after_contact_std"]
+        torque[c] = r["after_torque_mean"], r["after_torque_std"]
+        peak = f"{float(r['after_peak_mean']):.0f} ± {float(r['after_peak_std']):.0f}"
+        rows.append([label, int(r["after_rollouts"]), peak, f"{np.nanmax(contact[c][0]):.0f}"])
     _curves(
         cfg, "ablation_ball3", np.arange(length) * PHYSICS_DT_S, contact, torque,
         f"ball at 3 m/s, after the ball has left; mean ± std of {cfg.rollouts} rollouts",
