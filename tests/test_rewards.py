@@ -10,6 +10,8 @@ from gyf.tasks.rewards import (
     balance_hind_feet_air,
     standing_height,
     standing_orientation,
+    safety_base_acc,
+    safety_base_jerk,
     safety_contact_force_z,
     safety_net_force_z,
     safety_yank_z,
@@ -40,6 +42,7 @@ def ctx(**kw):
         body_acc_w=np.tile([0.0, 0.0, 9.81], (n, S, B, 1)),  # at rest: accelerometers read +g
         body_mass_kg=np.array([[5.0, 1.0]]),
         prev_net_force_z=np.zeros((n, B)),
+        prev_base_acc_w=np.zeros((n, 3)),
         torque=np.zeros((n, S, 12)),
         action=np.zeros((n, 12)),
         last_action=np.zeros((n, 12)),
@@ -97,6 +100,20 @@ def test_yank_is_the_change_of_vertical_net_force_over_dt():
     c = ctx(body_acc_w=acc)
     expected_first = 5.0 * 2 * 9.81 / DT
     assert safety_yank_z(c)[0] == pytest.approx(expected_first / 2)  # mean over 2 substeps, second is 0
+
+
+def test_base_acc_and_jerk_are_the_trunk_peaks_in_3d():
+    # Trunk (body 0): at rest, then a sideways 3-4-0 m/s² push in the second substep; body 1 ignored.
+    acc = np.tile([0.0, 0.0, 9.81], (1, 2, 2, 1))
+    acc[0, 1, 0] = [3.0, 4.0, 9.81]
+    acc[0, :, 1] = [100.0, 0.0, 9.81]
+    c = ctx(body_acc_w=acc)
+    assert safety_base_acc(c)[0] == pytest.approx(5.0)
+    assert safety_base_jerk(c)[0] == pytest.approx(5.0 / DT)
+    # From a previous step that ended in free fall (a = -g): the first substep's jerk is g / dt.
+    fell = ctx(prev_base_acc_w=np.array([[0.0, 0.0, -9.81]]))
+    assert safety_base_jerk(fell)[0] == pytest.approx(9.81 / DT)
+    assert safety_base_acc(ctx(body_acc_w=np.zeros((1, 2, 2, 3))))[0] == pytest.approx(9.81)  # free fall
 
 
 def test_smooth_terms():

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gyf.evaluation.metrics import kinematic_acc
+from gyf.evaluation.metrics import jerk_magnitude, kinematic_acc
 from gyf.sim.arrays import vec_norm
 
 
@@ -25,6 +25,8 @@ class RewardContext:
     contact_w (n, S, nbody, 3): contact force on every body at each substep.
     body_acc_w (n, S, B, 3): accelerometer readings (a - g) of the B sensed (non-foot) bodies.
     body_mass_kg (n, B), prev_net_force_z (n, B): masses and last substep's vertical net force.
+    prev_base_acc_w (n, 3): the trunk's kinematic acceleration at the last substep before this
+    step (a fresh episode: this step's first, so that its first substep has no jerk).
     torque (n, S, 12), action (n, 12), last_action (n, 12): joint torques and targets (rad).
     mode (n,): the classifier's stable mode after the step (values of ``Mode``).
     goal_modes: the stable modes that count as the task's success.
@@ -42,6 +44,7 @@ class RewardContext:
     body_acc_w: np.ndarray
     body_mass_kg: np.ndarray
     prev_net_force_z: np.ndarray
+    prev_base_acc_w: np.ndarray
     torque: np.ndarray
     action: np.ndarray
     last_action: np.ndarray
@@ -98,6 +101,17 @@ def safety_yank_z(ctx: RewardContext) -> np.ndarray:
     f = ctx.net_force_z()
     full = np.concatenate([ctx.prev_net_force_z[:, None], f], axis=1)
     return (np.abs(np.diff(full, axis=1)) / ctx.physics_dt_s).sum(axis=-1).mean(axis=1)
+
+
+def safety_base_acc(ctx: RewardContext) -> np.ndarray:
+    """Peak over substeps of the trunk's |a| (m/s²): the evaluation's net force over the trunk mass."""
+    return vec_norm(kinematic_acc(ctx.body_acc_w[:, :, 0])).max(axis=1)
+
+
+def safety_base_jerk(ctx: RewardContext) -> np.ndarray:
+    """Peak over substeps of the trunk's |da/dt| (m/s³): the evaluation's jerk."""
+    acc = kinematic_acc(ctx.body_acc_w[:, :, 0])
+    return jerk_magnitude(acc, ctx.prev_base_acc_w, ctx.physics_dt_s).max(axis=1)
 
 
 # --- smooth: effort and action rate --------------------------------------------------
@@ -163,6 +177,8 @@ TERMS = {
         safety_contact_force_z,
         safety_net_force_z,
         safety_yank_z,
+        safety_base_acc,
+        safety_base_jerk,
         smooth_torque,
         smooth_action_rate,
         stable_mode_bonus,

@@ -167,6 +167,7 @@ class RLTask:
             body_acc_w=acc,
             body_mass_kg=body_mass,
             prev_net_force_z=prev,
+            prev_base_acc_w=np.where(self._fresh[:, None], kinematic_acc(acc[:, 0, 0]), self._prev_acc),
             torque=rec.torque,
             action=sim.last_action,
             last_action=last_action,

@@ -27,6 +27,10 @@ class TransitionRewardScales:
     safety_contact_force_z: float = -6.0e-3
     safety_net_force_z: float = -3.0e-3
     safety_yank_z: float = -3.0e-5
+    # The evaluation's own trunk peaks; off in the first run, on in the safety fine-tune
+    # (docs/training.md, "The shipped policy").
+    safety_base_acc: float = 0.0
+    safety_base_jerk: float = 0.0
     # Light smoothness costs: heavier ones made the policy shrink its exploration noise
     # (the noise itself pays them) before it had found the stable modes.
     smooth_torque: float = -2.0e-4
