@@ -34,7 +34,7 @@ from gyf.tasks.scenarios import get_scenario
 # regular pose held by PD is knocked over by the ball, so the rollouts fall.
 TINY = PlannerDataCfg(
     rollouts=6, num_envs=4, nthread=1, working="hold-regular", recovery="hold-reversed", working_s=0.2, horizon_s=0.8,
-    ball_probability=0.75, drop_fraction=0.0,
+    ball_probability=0.75, drop_fraction=0.0, standing_fraction=0.0,
 )
 
 
@@ -305,6 +305,19 @@ def test_train_planner_bad_input_is_one_line(args, needle, tmp_path):
     )  # fmt: skip
     lines = p.stderr.strip().splitlines()
     assert p.returncode == 2 and len(lines) == 1 and needle in lines[0], p.stderr
+
+
+def test_standing_starts_are_labelled_working_until_the_ball():
+    # working = the standing pose held by PD: it stands until the ball (always, here) knocks it over.
+    cfg = replace(TINY, rollouts=4, standing_fraction=0.5, working="hold", standing_working_s=0.4, ball_probability=1.0)
+    ds = collect(cfg, show_progress=False)
+    ball_step = int(round(0.4 / 0.02))
+    for r in (2, 3):  # after the two rollouts that start near the regular mode
+        steps = np.flatnonzero(ds.rollout == r)
+        assert ds.height_m[steps[0]] > 0.35  # a standing start (CoM 0.28 m in the regular mode)
+        assert (ds.sigma[steps[:ball_step]] == Skill.WORKING).all()
+    assert ds.rollout_ball[2:].all()
+    assert ds.stats["rollouts_fallen_before_ball_step"] == 0
 
 
 def test_drop_starts_are_labelled_falling_from_the_first_step():

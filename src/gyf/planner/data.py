@@ -74,6 +74,13 @@ class PlannerDataCfg:
     """Share of the rollouts that start as the ``drop`` scenario does (in the air, any orientation),
     labelled falling from the first step. Ours, not the paper's: with falls from standing only,
     the planner kept the working policy through a drop until the impact."""
+    standing_fraction: float = 0.2
+    """Share of the rollouts that start as the ``ball`` scenario does, already standing on the hind
+    feet, struck after ``standing_working_s`` (in a share ``ball_probability``). Ours: the paper's
+    rollouts all start near the regular mode, and a planner that had never seen a fresh
+    environment standing took the ``stage`` and ``ball`` starts for falls and left the working
+    policy at the first step."""
+    standing_working_s: float = 2.0
     height_input_noise_m: float = 0.02
     """Std of the Gaussian noise on the previous-height input (about the planner's expected error)."""
     noise: bool = True
@@ -159,12 +166,25 @@ def collect(cfg: PlannerDataCfg, show_progress: bool = True) -> PlannerDataset:
         raise UserError(f"--collect.ball-probability must be in [0, 1], got {cfg.ball_probability}")
     if not 0.0 <= cfg.drop_fraction < 1.0:
         raise UserError(f"--collect.drop-fraction must be in [0, 1), got {cfg.drop_fraction}")
+    if not 0.0 <= cfg.standing_fraction < 1.0 - cfg.drop_fraction:
+        raise UserError(
+            f"--collect.standing-fraction must be in [0, 1 - drop fraction), got {cfg.standing_fraction}"
+        )
     sc = dataclasses.replace(
         get_scenario("planner"), working_s=cfg.working_s, horizon_s=cfg.horizon_s, disturbance_probability=cfg.ball_probability
     )
     drops = int(round(cfg.drop_fraction * cfg.rollouts))
+    standing = int(round(cfg.standing_fraction * cfg.rollouts))
     t0 = time.perf_counter()
-    parts = [_collect_pass(cfg, sc, cfg.rollouts - drops, cfg.seed, falling=False, show_progress=show_progress)]
+    parts = [_collect_pass(cfg, sc, cfg.rollouts - drops - standing, cfg.seed, falling=False, show_progress=show_progress)]
+    ball_s = [cfg.working_s]  # when each part's ball comes
+    if standing:
+        standing_sc = dataclasses.replace(
+            get_scenario("ball"), handover="start", working_s=cfg.standing_working_s, horizon_s=cfg.horizon_s,
+            disturbance_probability=cfg.ball_probability,
+        )
+        parts.append(_collect_pass(cfg, standing_sc, standing, cfg.seed + 2, falling=False, show_progress=show_progress))
+        ball_s.append(cfg.standing_working_s)
     if drops:
         drop_sc = dataclasses.replace(get_scenario("drop"), horizon_s=cfg.horizon_s)
         parts.append(_collect_pass(cfg, drop_sc, drops, cfg.seed + 1, falling=True, show_progress=show_progress))
@@ -173,7 +193,9 @@ def collect(cfg: PlannerDataCfg, show_progress: bool = True) -> PlannerDataset:
     end = np.concatenate([p[2] for p in parts]).astype(np.int8)
     discarded = sum(p[3] for p in parts)
     wall = time.perf_counter() - t0
-    return _assemble(rollouts, ball, end, cfg, discarded, wall, int(round(cfg.working_s / CONTROL_DT_S)))
+    ball_s.append(0.0)  # drops have no ball
+    ball_step = np.concatenate([np.full(len(p[0]), int(round(t / CONTROL_DT_S))) for p, t in zip(parts, ball_s)])
+    return _assemble(rollouts, ball, end, cfg, discarded, wall, ball_step)
 
 
 def _collect_pass(cfg: PlannerDataCfg, sc, rollouts: int, seed: int, falling: bool, show_progress: bool):
@@ -261,7 +283,10 @@ def _collect_pass(cfg: PlannerDataCfg, sc, rollouts: int, seed: int, falling: bo
     return done_rollouts, np.array(ball, dtype=bool), np.array(end, dtype=np.int8), discarded
 
 
-def _assemble(rollouts, ball, end, cfg: PlannerDataCfg, discarded: int, wall_s: float, ball_step: int) -> PlannerDataset:
+def _assemble(
+    rollouts, ball, end, cfg: PlannerDataCfg, discarded: int, wall_s: float, ball_step: np.ndarray
+) -> PlannerDataset:
+    """ball_step (R,): the step each rollout's ball was (or would have been) launched."""
     lengths = np.array([len(r["cmd"]) for r in rollouts])
     arrays = {k: np.concatenate([r[k] for r in rollouts]) for k in rollouts[0]}
     rollout = np.repeat(np.arange(len(rollouts), dtype=np.int32), lengths)
