@@ -29,3 +29,34 @@ def test_shipped_policy_smoke_rollout(name):
     for key in ("peak_contact_force_n", "peak_base_jerk_m_s3", "peak_base_net_force_n"):
         assert np.isfinite(r.peaks[key]).all()
     assert r.summary["unstable_resets"] == 0
+
+
+def test_gyf_keeps_the_working_policy_until_the_ball():
+    """Closed loop with the shipped planner: a robot standing from the start is not a fall."""
+    from gyf.controllers.registry import make_controller
+    from gyf.planner.rules import Skill
+    from gyf.tasks.fall_env import FallEnv
+    from gyf.tasks.modes import Mode
+    from gyf.tasks.scenarios import get_scenario
+
+    n = 8
+    env = FallEnv(get_scenario("ball"), EnvCfg(num_envs=n, nthread=1), seed=0)
+    g = make_controller("gyf", n)
+    obs = env.reset()
+    g.reset(np.arange(n))
+    hit_step = np.full(n, -1)
+    choices = []
+    for k in range(env.horizon_steps):
+        cmd = g.act(obs)
+        choices.append(g.last_choice.copy())
+        obs = env.step(cmd).obs_history
+        hit_step[env.active & (hit_step < 0)] = k  # the ball's first contact (the handover)
+    choices = np.stack(choices, axis=1)  # (n, K)
+    assert (hit_step > 40).all()  # the ball comes after 1 s of standing (50 steps)
+    for i in range(n):
+        assert (choices[i, : hit_step[i]] == Skill.WORKING).all()
+    # A robot the ball knocked over was caught by the transition controller; one that never left
+    # the working policy is still standing.
+    caught = (choices == Skill.TRANSITION).any(axis=1)
+    assert caught.sum() >= n // 2
+    assert (env.modes()[~caught] == Mode.STANDING).all()
