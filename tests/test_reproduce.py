@@ -20,6 +20,7 @@ from gyf.evaluation.reproduce import (
     mean_std,
     mean_trajectory,
     phase_coordinates,
+    clearly_lower,
     reduction_pct,
 )
 from gyf.evaluation.suite import PAPER_TABLE_I
@@ -31,6 +32,14 @@ from gyf.tasks.observations import OBS_HISTORY_DIM, projected_gravity
 from gyf.tasks.scenarios import RELEASE_PITCHES_DEG, Kinematics, get_scenario
 
 ROLLOUTS = 50
+
+
+def test_clearly_lower_needs_more_than_1_96_standard_errors():
+    b = {"mean": 100.0, "std": 10.0, "n": 100}
+    # SE of the difference: sqrt(10²/100 + 10²/100) = 1.414, so the bar is 2.77 below 100.
+    assert clearly_lower({"mean": 97.0, "std": 10.0, "n": 100}, b)
+    assert not clearly_lower({"mean": 97.5, "std": 10.0, "n": 100}, b)
+    assert not clearly_lower({"mean": 110.0, "std": 10.0, "n": 100}, b)  # higher is never lower
 
 
 def test_reduction_is_the_change_in_percent_of_the_baseline():
@@ -181,7 +190,7 @@ def test_reproduce_end_to_end_then_resumes_with_only_the_new_cell(tmp_path, dev_
             assert re.search(rf"^\| {sc} \| {label} \| `{c}` \| {ROLLOUTS} \|( ({STAT}|-) \| {STAT} \|){{3}} .*% \| \d+ \|$", report, re.M), (sc, c)
         for label in ("Standing", "Damping"):
             # "-": a zero baseline (the random test planner may choose recovery before the handover)
-            assert re.search(rf"^\| {sc} \| {label} \|( ({PCT}|-) \|){{6}}$", report, re.M), (sc, label)
+            assert re.search(rf"^\| {sc} \| {label} \|( ({PCT}( \(n\.s\.\))?|-) \|){{6}}$", report, re.M), (sc, label)
     for a in RELEASE_PITCHES_DEG:
         for c, label in methods:
             assert re.search(rf"^\| {a}° \| {label} \| `{c}` \| ({STAT}|-) \| [\d.]+ \| ({STAT}|-) \| [\d.]+ \|", report, re.M), (a, c)

@@ -186,6 +186,16 @@ def reduction_pct(ours: float, baseline: float) -> float | None:
     return None if baseline == 0 else 100.0 * (ours - baseline) / baseline
 
 
+def clearly_lower(a: dict, b: dict) -> bool:
+    """Whether mean a is below mean b by more than 1.96 standard errors of the difference.
+
+    a, b: {"mean", "std", "n"}. Unpaired, so conservative: every method sees the same seeded
+    starts, and a paired test would find smaller differences significant.
+    """
+    se = np.sqrt(a["std"] ** 2 / a["n"] + b["std"] ** 2 / b["n"])
+    return bool(b["mean"] - a["mean"] > 1.96 * se)
+
+
 def phase_coordinates(qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """qpos (..., 19) -> projected gravity z in the body frame (...,) and mean thigh angle (...,) rad."""
     quat = qpos[..., 3:7].reshape(-1, 4).astype(np.float64)
@@ -372,6 +382,11 @@ def _modes(s: dict) -> str:
     return " / ".join(f"{100 * f[k]:.0f}%" for k in ("regular", "reversed", "standing", "none"))
 
 
+def _sample(s: dict, key: str) -> dict:
+    """A cell's metric as {"mean", "std", "n"}, n its stable rollouts."""
+    return {"mean": s[key]["mean"], "std": s[key]["std"], "n": s["rollouts"] - s["unstable_resets"]}
+
+
 def _pct(v: float | None) -> str:
     return "-" if v is None else f"{v:+.0f} %"
 
@@ -416,20 +431,28 @@ def table_i(cfg: ReproduceCfg, methods: tuple[str, ...]) -> tuple[str, list[str]
         gyf = _summary(cfg, "gyf", sc)
         for c in methods[1:]:
             base, (label, paper_row) = _summary(cfg, c, sc), METHODS[c]
-            md, row, worse, weaker = [sc, label], [sc, label, c], [], []
+            md, row, worse, unclear, weaker = [sc, label], [sc, label, c], [], [], []
             for i, (key, mlabel) in enumerate(METRICS_I):
                 m, mb = gyf[key]["mean"], base[key]["mean"]
                 ours = None if m is None or mb is None else reduction_pct(m, mb)
                 paper = reduction_pct(PAPER_TABLE_I[(sc, "gyf")][i][0], PAPER_TABLE_I[(sc, paper_row)][i][0])
-                md += [_pct(ours), _pct(paper)]
+                clear = ours is not None and clearly_lower(_sample(gyf, key), _sample(base, key))
+                md += [_pct(ours) + ("" if clear or ours is None or ours >= 0 else " (n.s.)"), _pct(paper)]
                 row += [ours, paper]
                 what = f"{mlabel.split(' [')[0]} {_pct(ours)} (paper {_pct(paper)})"
                 if ours is not None and ours >= 0:
                     worse.append(what)
+                elif ours is not None and not clear:
+                    unclear.append(what)
                 elif ours is not None and ours > paper / 2:
                     weaker.append(what)
             if worse:
                 short.append(f"{sc}: GYF is not lower than {label} in " + ", ".join(worse))
+            if unclear:
+                short.append(
+                    f"{sc}: GYF is lower than {label}, but by less than 1.96 standard errors of the difference, in "
+                    + ", ".join(unclear)
+                )
             if weaker:
                 short.append(f"{sc}: GYF's reduction against {label} is under half the paper's in " + ", ".join(weaker))
             red_md.append(md)
@@ -443,7 +466,8 @@ def table_i(cfg: ReproduceCfg, methods: tuple[str, ...]) -> tuple[str, list[str]
         "",
         *_md_table(head + [MODES_HEAD, "unstable"], md_rows),
         "",
-        "GYF's change against each baseline (negative = GYF lower), ours and the paper's:",
+        "GYF's change against each baseline (negative = GYF lower), ours and the paper's; (n.s.): lower by less "
+        "than 1.96 standard errors of the difference of the means (unpaired, so conservative):",
         "",
         *_md_table(red_head, red_md),
         "",
