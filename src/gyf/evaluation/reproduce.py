@@ -74,8 +74,8 @@ PRODUCED_BY = {
     },
     "planner": "gyf train planner --ship",
     "transition_noball": (
-        "gyf train transition --task.scenario train_noball --log-dir runs/train/transition_noball, then "
-        "gyf ship --controller transition_noball --checkpoint runs/train/transition_noball/model_latest.pt"
+        "the three training runs of the transition recipe on --task.scenario train_noball (docs/training.md, "
+        "'The ablation's transition controller'), then gyf ship --controller transition_noball"
     ),
 }
 
@@ -250,13 +250,21 @@ def resolve_policies(files: PolicyFiles) -> tuple[dict[str, Path], list[str]]:
     missing = [n for n in REQUIRED_POLICIES if not Path(paths[n]).is_file()]
     if missing:
         raise UserError(
-            "missing policy file(s): " + "; ".join(f"{paths[n]} (made by: {PRODUCED_BY[n]})" for n in missing)
+            "missing policy file(s): " + "; ".join(f"{shown_path(paths[n])} (made by: {PRODUCED_BY[n]})" for n in missing)
         )
     notes = []
     if not Path(paths[ABLATION_POLICY]).is_file():
-        notes.append(f"policy file {paths[ABLATION_POLICY]} not found (made by: {PRODUCED_BY[ABLATION_POLICY]})")
+        notes.append(f"policy file {shown_path(paths[ABLATION_POLICY])} not found (made by: {PRODUCED_BY[ABLATION_POLICY]})")
         del paths[ABLATION_POLICY]
     return {n: Path(p) for n, p in paths.items()}, notes
+
+
+def shown_path(path: Path) -> str:
+    """``path`` relative to the working directory where it lies below it (reports stay machine-independent)."""
+    try:
+        return str(Path(path).resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
 
 
 def sha256(path: Path) -> str:
@@ -710,7 +718,7 @@ def write_report(
         f"* wall-clock of this invocation: {wall_s:.0f} s ({ran} cells run, {len(cells) - ran} read from `cells/`); "
         f"the cells' own run times add up to {cell_s:.0f} s",
         "",
-        *_md_table(["policy", "file", "sha256"], [[n, f"`{files[n]}`", f"`{hashes[n][:12]}`"] for n in files]),
+        *_md_table(["policy", "file", "sha256"], [[n, f"`{shown_path(files[n])}`", f"`{hashes[n][:12]}`"] for n in files]),
         "",
         _method_notes(cfg),
         "## Where we fall short of the paper",
