@@ -155,6 +155,10 @@ class RLTask:
         acc = rec.body_acc_w
         net_z = body_mass[:, None, :] * kinematic_acc(acc)[..., 2]
         prev = np.where(self._fresh[:, None], net_z[:, 0], self._prev_net_force_z)
+        # The trunk's kinematic acceleration (n, S, 3), and the substep before it (n, 3): a fresh
+        # episode's own first substep, so that it has no jerk (rewards and logged peaks alike).
+        base_acc = kinematic_acc(rec.base_acc_w)
+        prev_base_acc = np.where(self._fresh[:, None], base_acc[:, 0], self._prev_acc)
         ctx = RewardContext(
             q=sim.qpos[:, 7:19],
             height_m=sim.qpos[:, 2],
@@ -167,7 +171,7 @@ class RLTask:
             body_acc_w=acc,
             body_mass_kg=body_mass,
             prev_net_force_z=prev,
-            prev_base_acc_w=np.where(self._fresh[:, None], kinematic_acc(acc[:, 0, 0]), self._prev_acc),
+            prev_base_acc_w=prev_base_acc,
             torque=rec.torque,
             action=sim.last_action,
             last_action=last_action,
@@ -191,7 +195,7 @@ class RLTask:
         self._prev_net_force_z = net_z[:, -1]
         self._last_contact_z = np.where(stable, np.abs(rec.contact_w[:, -1, sim.non_foot_body_ids, 2]).sum(axis=-1), 0.0)
         self._last_foot_z = np.where(stable[:, None], rec.contact_w[:, -1, sim.foot_body_ids, 2], 0.0)
-        self._track_safety(rec, stable)
+        self._track_safety(rec, stable, base_acc, prev_base_acc)
 
         self.episode_step += 1
         ended = self.episode_step >= self.max_episode_length
@@ -213,11 +217,9 @@ class RLTask:
         self.obs = env.history.flat() if done.any() else out.obs_history
         return TaskStep(self.obs, self.privileged(), reward, done, time_out, log)
 
-    def _track_safety(self, rec, stable: np.ndarray) -> None:
+    def _track_safety(self, rec, stable: np.ndarray, base_acc: np.ndarray, prev_base_acc: np.ndarray) -> None:
         """Running peaks of the evaluation's safety metrics over each episode."""
-        base_acc = kinematic_acc(rec.base_acc_w)
-        jerk = jerk_magnitude(base_acc, self._prev_acc, PHYSICS_DT_S)
-        jerk[self._fresh, 0] = 0.0
+        jerk = jerk_magnitude(base_acc, prev_base_acc, PHYSICS_DT_S)
         self._prev_acc = base_acc[:, -1]
         self._fresh[:] = False
         np.maximum(self._peak_jerk, np.where(stable, jerk.max(axis=1), 0.0), out=self._peak_jerk)
