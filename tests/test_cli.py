@@ -77,3 +77,27 @@ def test_render_writes_an_mp4(tmp_path):
     data = out.read_bytes()
     assert len(data) > 1000 and data[4:8] == b"ftyp"  # an MP4 container
     assert "150 frames" in stdout
+
+
+def _progress_csv(path, rows):
+    from gyf.training.trainer import CURVE_COLUMNS
+
+    lines = [",".join(CURVE_COLUMNS)]
+    for it in range(1, rows + 1):
+        values = {"iteration": it, "env_steps": it * 1000, "wall_s": it * 2.0, "mean_step_reward": -1.0 / it}
+        lines.append(",".join(str(values.get(c, 0.5)) for c in CURVE_COLUMNS))
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_curves_compares_runs_against_wall_clock(tmp_path):
+    a, b = _progress_csv(tmp_path / "a.csv", 5), _progress_csv(tmp_path / "b.csv", 8)
+    out = tmp_path / "cmp.png"
+    code, _, err = run_cli("curves", "--progress", str(a), str(b), "--labels", "a", "b", "--x", "wall", "--out", str(out))
+    assert code == 0, err
+    assert out.stat().st_size > 10_000
+    code, _, err = run_cli("curves", "--progress", str(a), str(b), "--labels", "only-one", "--out", str(out))
+    assert code == 2 and "--labels gives 1 name(s) for 2 progress file(s)" in err
+    (tmp_path / "short.csv").write_text("iteration,env_steps\n1,2\n")
+    code, _, err = run_cli("curves", "--progress", str(tmp_path / "short.csv"), "--out", str(out))
+    assert code == 2 and "lacks the column(s) wall_s" in err

@@ -173,3 +173,25 @@ def test_the_ball_blow_is_a_contact_but_not_a_ground_contact():
             break
     assert hit is not None, "the ball never hit the trunk"
     np.testing.assert_allclose(hit.ground_contact_w[0], 0.0, atol=1e-9)
+
+
+def test_sparse_and_dense_jacobians_step_the_same_physics():
+    """Training's sparse layout solves the same equations as evaluation's dense one."""
+    states = []
+    for jacobian in ("dense", "sparse"):
+        sim = BatchSim(SimCfg(num_envs=3, scene=SceneCfg(ball=True), jacobian=jacobian))
+        qvel = np.zeros((3, sim.model.nv))
+        qvel[:, 3] = (-3.0, 0.0, 3.0)
+        qvel[:, 2] = -1.0
+        # Upside down with the legs up: the back lands, with or without a roll.
+        start(sim, 0.3, REVERSED, qvel)
+        contact = np.stack([hold(sim, REGULAR.q, 1).contact_w for _ in range(15)], axis=1)  # 0.3 s
+        states.append((sim.qpos.copy(), contact))
+        assert np.abs(contact[..., sim.non_foot_body_ids, 2]).max() > 50.0  # the trunk or legs hit the ground
+    np.testing.assert_allclose(states[0][0], states[1][0], atol=1e-8)
+    np.testing.assert_allclose(states[0][1], states[1][1], atol=1e-4)
+
+
+def test_unknown_jacobian_layout_is_refused():
+    with pytest.raises(ValueError, match="jacobian must be one of"):
+        BatchSim(SimCfg(num_envs=1, jacobian="banded"))

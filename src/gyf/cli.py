@@ -17,7 +17,7 @@ import sys
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Literal
 
 import tyro
 
@@ -113,11 +113,15 @@ class ShipCmd:
 
 @dataclass(frozen=True)
 class CurvesCmd:
-    """Plot a training run's learning curve (progress.csv) to a PNG."""
+    """Plot a training run's learning curve (progress.csv) to a PNG, or compare several runs."""
 
-    progress: Path = Path("runs/train/transition/progress.csv")
+    progress: tuple[Path, ...] = (Path("runs/train/transition/progress.csv"),)
     out: Path = Path("docs/img/transition_learning_curve.png")
     title: str = "transition controller"
+    labels: tuple[str, ...] = ()
+    """One per progress file: draws the runs on shared axes with a legend."""
+    x: Literal["steps", "wall"] = "steps"
+    """Horizontal axis: environment steps, or wall-clock (to compare training speed)."""
 
 
 @dataclass(frozen=True)
@@ -418,13 +422,16 @@ def run_ship(cmd: ShipCmd) -> None:
 def run_curves(cmd: CurvesCmd) -> None:
     from gyf.training.curves import plot_curves
 
-    if not cmd.progress.is_file():
-        raise UserError(f"progress file {str(cmd.progress)!r} not found")
+    for p in cmd.progress:
+        if not p.is_file():
+            raise UserError(f"progress file {str(p)!r} not found")
+    if cmd.labels and len(cmd.labels) != len(cmd.progress):
+        raise UserError(f"--labels gives {len(cmd.labels)} name(s) for {len(cmd.progress)} progress file(s)")
     _check_writable_dir(cmd.out.parent)
     try:
-        out = plot_curves(cmd.progress, cmd.out, cmd.title)
-    except (ValueError, KeyError) as e:
-        raise UserError(f"malformed progress file {str(cmd.progress)!r}: {e}") from None
+        out = plot_curves(cmd.progress, cmd.out, cmd.title, cmd.labels, cmd.x)
+    except ValueError as e:
+        raise UserError(f"malformed progress file {e}") from None
     print(f"wrote {out}")
 
 

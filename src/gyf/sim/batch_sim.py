@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Literal
 
 import mujoco
 import numpy as np
@@ -28,6 +29,12 @@ CONTROL_DT_S = 0.02  # [PAPER] 50 Hz controllers
 SUBSTEPS = round(CONTROL_DT_S / PHYSICS_DT_S)
 # A simulation whose speed passes this has blown up even without a MuJoCo warning.
 DIVERGED_QVEL = 1.0e3
+Jacobian = Literal["auto", "dense", "sparse"]
+JACOBIANS = {
+    "auto": mujoco.mjtJacobian.mjJAC_AUTO,
+    "dense": mujoco.mjtJacobian.mjJAC_DENSE,
+    "sparse": mujoco.mjtJacobian.mjJAC_SPARSE,
+}
 
 
 @dataclass(frozen=True)
@@ -38,6 +45,12 @@ class SimCfg:
     action_delay_s: float = 0.02  # [PAPER] 20 ms motor delay
     nthread: int = 2  # both cores of the reference machine
     scene: SceneCfg = field(default_factory=SceneCfg)
+    jacobian: Jacobian = "auto"
+    """Constraint Jacobian layout: "auto" (MuJoCo's choice, dense at this nv), "dense" or "sparse".
+
+    The same equations either way (states agree to 1e-13 after a step). Sparse is ~18 % faster
+    on training states here: it keeps the parked ball's 6 DoFs out of the robot's factorization.
+    Evaluation keeps "auto", so the published report stays bit-reproducible."""
 
 
 @dataclass
@@ -73,9 +86,12 @@ class BatchSim:
                 f"action_delay_s must be a non-negative multiple of {PHYSICS_DT_S} s, "
                 f"got {cfg.action_delay_s}"
             )
+        if cfg.jacobian not in JACOBIANS:
+            raise ValueError(f"jacobian must be one of {', '.join(JACOBIANS)}, got {cfg.jacobian!r}")
         self.cfg = cfg
         self.n = cfg.num_envs
         self.model = build_model(cfg.scene)
+        self.model.opt.jacobian = JACOBIANS[cfg.jacobian]
         self.batch = mjbatch.Batch(self.model, cfg.num_envs, nthread=cfg.nthread)
         m = self.model
         self.nbody = m.nbody

@@ -12,7 +12,7 @@ import numpy as np
 
 from gyf.controllers.base import PDCommand
 from gyf.sim.arrays import vec_norm
-from gyf.sim.batch_sim import CONTROL_DT_S, BatchSim, SimCfg, StepRecord
+from gyf.sim.batch_sim import CONTROL_DT_S, BatchSim, Jacobian, SimCfg, StepRecord
 from gyf.sim.randomization import RandomizationCfg, apply_randomization
 from gyf.tasks.modes import classify_modes
 from gyf.tasks.observations import (
@@ -36,6 +36,7 @@ class EnvCfg:
     nthread: int = 2
     noise: NoiseCfg = field(default_factory=NoiseCfg)
     randomization: RandomizationCfg = field(default_factory=RandomizationCfg)
+    jacobian: Jacobian = "auto"  # see SimCfg.jacobian
 
 
 @dataclass
@@ -60,7 +61,7 @@ class FallEnv:
         self.cfg = cfg
         self.n = cfg.num_envs
         self.rng = np.random.default_rng(seed)
-        self.sim = BatchSim(SimCfg(cfg.num_envs, cfg.action_delay_s, cfg.nthread, scenario.scene))
+        self.sim = BatchSim(SimCfg(cfg.num_envs, cfg.action_delay_s, cfg.nthread, scenario.scene, cfg.jacobian))
         self.kin = Kinematics(scenario.scene)
         self.history = ObsHistory(self.n)
         self.step_count = np.zeros(self.n, dtype=np.int64)

@@ -18,7 +18,7 @@ from gyf.controllers.base import PDCommand
 from gyf.evaluation.metrics import ground_contact_force, jerk_magnitude, kinematic_acc
 from gyf.robot.go1_model import PHYSICS_DT_S
 from gyf.sim.arrays import vec_norm
-from gyf.sim.batch_sim import CONTROL_DT_S
+from gyf.sim.batch_sim import CONTROL_DT_S, Jacobian
 from gyf.sim.randomization import RandomizationCfg
 from gyf.tasks.actions import NUM_ACTIONS, action_to_joint_targets
 from gyf.tasks.fall_env import EnvCfg, FallEnv
@@ -42,6 +42,8 @@ class TaskCfg:
     nthread: int = 2
     noise: bool = True
     randomize: bool = True
+    jacobian: Jacobian = "sparse"
+    """Training's Jacobian layout (see SimCfg.jacobian): the same physics as evaluation's, faster."""
 
 
 @dataclass
@@ -75,6 +77,7 @@ class RLTask:
             nthread=cfg.nthread,
             noise=NoiseCfg(enabled=cfg.noise),
             randomization=RandomizationCfg(enabled=cfg.randomize),
+            jacobian=cfg.jacobian,
         )
         self.env = FallEnv(get_scenario(cfg.scenario), env_cfg, seed)
         self.n = cfg.num_envs

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+from collections.abc import Sequence
 from pathlib import Path
 
 import matplotlib
@@ -18,12 +19,18 @@ PANELS = (
     ("peak_base_net_force_n", "peak base net force [N]"),
 )
 
+X_AXES = {"steps": ("environment steps [M]", "env_steps", 1e6), "wall": ("wall-clock [h]", "wall_s", 3600.0)}
+X_KEYS = tuple(key for _, key, _ in X_AXES.values())
+
 
 def read_progress(path: Path) -> dict[str, np.ndarray]:
     with open(path) as f:
         rows = list(csv.DictReader(f))
     if not rows:
         raise ValueError(f"{path} has no rows")
+    missing = [k for k in ("iteration", *X_KEYS, *(key for key, _ in PANELS)) if k not in rows[0]]
+    if missing:
+        raise ValueError(f"{path} lacks the column(s) {', '.join(missing)}")
     # A resumed run appends: keep the last row written for each iteration.
     by_it = {int(r["iteration"]): r for r in rows}
     its = sorted(by_it)
@@ -41,18 +48,30 @@ def _smooth(y: np.ndarray, k: int = 10) -> np.ndarray:
     return out
 
 
-def plot_curves(progress: Path, out: Path, title: str) -> Path:
-    d = read_progress(progress)
-    steps_m = d["env_steps"] / 1e6
+def plot_curves(
+    progress: Sequence[Path], out: Path, title: str, labels: Sequence[str] = (), x: str = "steps"
+) -> Path:
+    """One run (raw and smoothed), or several runs' smoothed curves on shared axes (with ``labels``)."""
+    if labels and len(labels) != len(progress):
+        raise ValueError(f"{len(labels)} labels for {len(progress)} progress files")
+    x_label, x_key, x_unit = X_AXES[x]
+    runs = [read_progress(p) for p in progress]
     fig, axes = plt.subplots(1, len(PANELS), figsize=(4 * len(PANELS), 3.2))
     for ax, (key, label) in zip(axes, PANELS):
-        ax.plot(steps_m, d[key], color="0.8", lw=0.8)
-        ax.plot(steps_m, _smooth(d[key]), color="C0", lw=1.6)
-        ax.set_xlabel("environment steps [M]")
+        for i, d in enumerate(runs):
+            xs = d[x_key] / x_unit
+            single = len(runs) == 1
+            ax.plot(xs, d[key], color="0.8" if single else f"C{i}", lw=0.8, alpha=1.0 if single else 0.25)
+            ax.plot(xs, _smooth(d[key]), color=f"C{i}", lw=1.6, label=labels[i] if labels else None)
+        ax.set_xlabel(x_label)
         ax.set_title(label, fontsize=10)
         ax.grid(alpha=0.3)
-    hours = d["wall_s"][-1] / 3600
-    fig.suptitle(f"{title}: {steps_m[-1]:.1f} M steps, {hours:.2f} h wall-clock", fontsize=11)
+    if labels:
+        axes[0].legend(fontsize=8)
+    if len(runs) == 1:
+        d = runs[0]
+        title = f"{title}: {d['env_steps'][-1] / 1e6:.1f} M steps, {d['wall_s'][-1] / 3600:.2f} h wall-clock"
+    fig.suptitle(title, fontsize=11)
     fig.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=120)
