@@ -98,6 +98,10 @@ def test_curves_compares_runs_against_wall_clock(tmp_path):
     assert out.stat().st_size > 10_000
     code, _, err = run_cli("curves", "--progress", str(a), str(b), "--labels", "only-one", "--out", str(out))
     assert code == 2 and "--labels gives 1 name(s) for 2 progress file(s)" in err
+    code, _, err = run_cli("curves", "--progress", str(a), "--max-steps", "3000", "--out", str(out))
+    assert code == 0, err
+    code, _, err = run_cli("curves", "--progress", str(a), "--max-steps", "10", "--out", str(out))
+    assert code == 2 and "no iteration within 10 environment steps" in err
     (tmp_path / "short.csv").write_text("iteration,env_steps\n1,2\n")
     code, _, err = run_cli("curves", "--progress", str(tmp_path / "short.csv"), "--out", str(out))
     assert code == 2 and "lacks the column(s) wall_s" in err

@@ -122,6 +122,8 @@ class CurvesCmd:
     """One per progress file: draws the runs on shared axes with a legend."""
     x: Literal["steps", "wall"] = "steps"
     """Horizontal axis: environment steps, or wall-clock (to compare training speed)."""
+    max_steps: float | None = None
+    """Plot each run only up to this many environment steps."""
 
 
 @dataclass(frozen=True)
@@ -429,7 +431,7 @@ def run_curves(cmd: CurvesCmd) -> None:
         raise UserError(f"--labels gives {len(cmd.labels)} name(s) for {len(cmd.progress)} progress file(s)")
     _check_writable_dir(cmd.out.parent)
     try:
-        out = plot_curves(cmd.progress, cmd.out, cmd.title, cmd.labels, cmd.x)
+        out = plot_curves(cmd.progress, cmd.out, cmd.title, cmd.labels, cmd.x, cmd.max_steps)
     except ValueError as e:
         raise UserError(f"malformed progress file {e}") from None
     print(f"wrote {out}")

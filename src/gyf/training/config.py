@@ -14,8 +14,9 @@ from gyf.tasks.transition import TransitionTaskCfg
 class PPOCfg:
     """rsl-rl PPO settings (see docs/training.md for why these values)."""
 
-    num_learning_epochs: int = 4
-    num_mini_batches: int = 4
+    num_learning_epochs: int = 2
+    num_mini_batches: int = 8
+    """2 x 8: the 16 optimizer steps per iteration of 4 x 4 at half the update's FLOPs (docs/training.md, "Speed")."""
     clip_param: float = 0.2
     gamma: float = 0.97
     lam: float = 0.95

@@ -49,13 +49,25 @@ def _smooth(y: np.ndarray, k: int = 10) -> np.ndarray:
 
 
 def plot_curves(
-    progress: Sequence[Path], out: Path, title: str, labels: Sequence[str] = (), x: str = "steps"
+    progress: Sequence[Path],
+    out: Path,
+    title: str,
+    labels: Sequence[str] = (),
+    x: str = "steps",
+    max_steps: float | None = None,
 ) -> Path:
-    """One run (raw and smoothed), or several runs' smoothed curves on shared axes (with ``labels``)."""
+    """One run (raw and smoothed), or several runs' smoothed curves on shared axes (with ``labels``).
+
+    max_steps: drop each run's iterations past this many environment steps.
+    """
     if labels and len(labels) != len(progress):
         raise ValueError(f"{len(labels)} labels for {len(progress)} progress files")
     x_label, x_key, x_unit = X_AXES[x]
     runs = [read_progress(p) for p in progress]
+    if max_steps is not None:
+        runs = [{k: v[d["env_steps"] <= max_steps] for k, v in d.items()} for d in runs]
+        if any(len(d["env_steps"]) == 0 for d in runs):
+            raise ValueError(f"a run has no iteration within {max_steps:g} environment steps")
     fig, axes = plt.subplots(1, len(PANELS), figsize=(4 * len(PANELS), 3.2))
     for ax, (key, label) in zip(axes, PANELS):
         for i, d in enumerate(runs):
