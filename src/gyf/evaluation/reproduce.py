@@ -592,19 +592,31 @@ def contact_torque(cfg: ReproduceCfg, methods: tuple[str, ...]) -> str:
     return "\n".join(md) + "\n"
 
 
-def ablation(cfg: ReproduceCfg, notes: list[str]) -> str:
+def ablation(cfg: ReproduceCfg, notes: list[str]) -> tuple[str, list[str]]:
+    """The ablation's section; returns markdown and, where GYF is not clearly below GYF w/o transition, that."""
     head = ["## Ablation: GYF w/o transition, ball at 3 m/s", ""]
     if notes:
         missing = "**Not run**: " + "; ".join(notes) + ". Nothing in this section is estimated or substituted."
-        return "\n".join(head + [missing, ""]) + "\n"
+        return "\n".join(head + [missing, ""]) + "\n", []
     length = int(round(ABLATION_WINDOW_S / PHYSICS_DT_S))
-    contact, torque, rows = {}, {}, []
+    contact, torque, rows, peaks = {}, {}, [], {}
     for c in ("gyf", "gyf-noball"):
         r, label = _reduced(cfg.out / "cells" / BALL3 / c), METHODS[c][0]
         contact[c] = r["after_contact_mean"], r["after_contact_std"]
         torque[c] = r["after_torque_mean"], r["after_torque_std"]
-        peak = f"{float(r['after_peak_mean']):.0f} ± {float(r['after_peak_std']):.0f}"
-        rows.append([label, int(r["after_rollouts"]), peak, f"{np.nanmax(contact[c][0]):.0f}"])
+        peaks[c] = {"mean": float(r["after_peak_mean"]), "std": float(r["after_peak_std"]), "n": int(r["after_rollouts"])}
+        peak = f"{peaks[c]['mean']:.0f} ± {peaks[c]['std']:.0f}"
+        rows.append([label, peaks[c]["n"], peak, f"{np.nanmax(contact[c][0]):.0f}"])
+    change = peaks["gyf"]["mean"] / peaks["gyf-noball"]["mean"] - 1.0
+    curve_change = np.nanmax(contact["gyf"][0]) / np.nanmax(contact["gyf-noball"][0]) - 1.0
+    if clearly_lower(peaks["gyf"], peaks["gyf-noball"]):
+        verdict, short = "lower, beyond 1.96 standard errors", []
+    elif clearly_lower(peaks["gyf-noball"], peaks["gyf"]):
+        verdict = "higher, beyond 1.96 standard errors"
+        short = [f"ablation: GYF's peak contact force after the ball left is {change:+.0%} against GYF w/o transition's"]
+    else:
+        verdict = "within 1.96 standard errors (n.s.)"
+        short = [f"ablation: GYF's peak contact force after the ball left is not clearly below GYF w/o transition's ({change:+.0%}, n.s.)"]
     _curves(
         cfg, "ablation_ball3", np.arange(length) * PHYSICS_DT_S, contact, torque,
         f"ball at 3 m/s, after the ball has left; mean ± std of {cfg.rollouts} rollouts",
@@ -622,10 +634,13 @@ def ablation(cfg: ReproduceCfg, notes: list[str]) -> str:
             ["method", "rollouts", "peak contact force after the ball left [N]", "peak of the mean curve [N]"], rows
         ),
         "",
+        f"GYF's per-rollout peak is {change:+.0%} against GYF w/o transition's ({verdict}); the peak of its mean "
+        f"curve {curve_change:+.0%}.",
+        "",
         "The paper: GYF w/o transition's contact force has two distinct peaks, GYF's curve is relatively flat, "
         "and GYF does not use larger torques. CSV: `ablation_ball3.csv`.",
     ]
-    return "\n".join(md) + "\n"
+    return "\n".join(md) + "\n", short
 
 
 def table_ii(cfg: ReproduceCfg, methods: tuple[str, ...]) -> tuple[str, list[str]]:
@@ -705,9 +720,10 @@ def write_report(
     methods = ("gyf", "standing", "gyf-damping", *(("damping",) if cfg.plain_damping else ()))
     t1, short_i = table_i(cfg, methods)
     t2, short_ii = table_ii(cfg, methods)
-    sections = [t1, phase_plane(cfg), contact_torque(cfg, methods), ablation(cfg, notes), t2]
+    abl, short_abl = ablation(cfg, notes)
+    sections = [t1, phase_plane(cfg), contact_torque(cfg, methods), abl, t2]
     cell_s = sum(_summary(cfg, c.controller, c.scenario.name)["wall_s"] for c in cells)
-    short = [f"* {s}" for s in short_i + short_ii] + [f"* ablation not run: {n}" for n in notes]
+    short = [f"* {s}" for s in short_i + short_ii + short_abl] + [f"* ablation not run: {n}" for n in notes]
     head = [
         "# Guardians as You Fall: the paper's experiments in simulation",
         "",
