@@ -17,10 +17,10 @@ from gyf.evaluation.reproduce import (
     PHASE_STARTS,
     align_from,
     ball_gone_substep,
+    clearly_lower,
     mean_std,
     mean_trajectory,
     phase_coordinates,
-    clearly_lower,
     reduction_pct,
 )
 from gyf.evaluation.suite import PAPER_TABLE_I

@@ -599,16 +599,17 @@ def ablation(cfg: ReproduceCfg, notes: list[str]) -> tuple[str, list[str]]:
         missing = "**Not run**: " + "; ".join(notes) + ". Nothing in this section is estimated or substituted."
         return "\n".join(head + [missing, ""]) + "\n", []
     length = int(round(ABLATION_WINDOW_S / PHYSICS_DT_S))
-    contact, torque, rows, peaks = {}, {}, [], {}
+    contact, torque, rows, peaks, curve_peaks = {}, {}, [], {}, {}
     for c in ("gyf", "gyf-noball"):
         r, label = _reduced(cfg.out / "cells" / BALL3 / c), METHODS[c][0]
         contact[c] = r["after_contact_mean"], r["after_contact_std"]
         torque[c] = r["after_torque_mean"], r["after_torque_std"]
         peaks[c] = {"mean": float(r["after_peak_mean"]), "std": float(r["after_peak_std"]), "n": int(r["after_rollouts"])}
+        curve_peaks[c] = float(np.nanmax(contact[c][0]))
         peak = f"{peaks[c]['mean']:.0f} ± {peaks[c]['std']:.0f}"
-        rows.append([label, peaks[c]["n"], peak, f"{np.nanmax(contact[c][0]):.0f}"])
+        rows.append([label, peaks[c]["n"], peak, f"{curve_peaks[c]:.0f}"])
     change = peaks["gyf"]["mean"] / peaks["gyf-noball"]["mean"] - 1.0
-    curve_change = np.nanmax(contact["gyf"][0]) / np.nanmax(contact["gyf-noball"][0]) - 1.0
+    curve_change = curve_peaks["gyf"] / curve_peaks["gyf-noball"] - 1.0
     if clearly_lower(peaks["gyf"], peaks["gyf-noball"]):
         verdict, short = "lower, beyond 1.96 standard errors", []
     elif clearly_lower(peaks["gyf-noball"], peaks["gyf"]):

@@ -68,11 +68,11 @@ def plot_curves(
         runs = [{k: v[d["env_steps"] <= max_steps] for k, v in d.items()} for d in runs]
         if any(len(d["env_steps"]) == 0 for d in runs):
             raise ValueError(f"a run has no iteration within {max_steps:g} environment steps")
+    single = len(runs) == 1
     fig, axes = plt.subplots(1, len(PANELS), figsize=(4 * len(PANELS), 3.2))
     for ax, (key, label) in zip(axes, PANELS):
         for i, d in enumerate(runs):
             xs = d[x_key] / x_unit
-            single = len(runs) == 1
             ax.plot(xs, d[key], color="0.8" if single else f"C{i}", lw=0.8, alpha=1.0 if single else 0.25)
             ax.plot(xs, _smooth(d[key]), color=f"C{i}", lw=1.6, label=labels[i] if labels else None)
         ax.set_xlabel(x_label)
@@ -80,7 +80,7 @@ def plot_curves(
         ax.grid(alpha=0.3)
     if labels:
         axes[0].legend(fontsize=8)
-    if len(runs) == 1:
+    if single:
         d = runs[0]
         title = f"{title}: {d['env_steps'][-1] / 1e6:.1f} M steps, {d['wall_s'][-1] / 3600:.2f} h wall-clock"
     fig.suptitle(title, fontsize=11)
