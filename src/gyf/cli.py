@@ -11,6 +11,7 @@ import contextlib
 import dataclasses
 import io
 import json
+import math
 import re
 import shlex
 import sys
@@ -46,6 +47,8 @@ class EvalCmd:
     noise: bool = True
     """Observation noise."""
     action_delay_s: float = 0.02
+    impratio: float = 100.0
+    """Contact model's frictional/normal impedance ratio (the report's 100; training uses 10)."""
     threads: int = 2
 
 
@@ -146,7 +149,13 @@ def _env_cfg(cmd: EvalCmd):
         nthread=cmd.threads,
         noise=NoiseCfg(enabled=cmd.noise),
         randomization=RandomizationCfg(enabled=cmd.randomize),
+        impratio=cmd.impratio,
     )
+
+
+def _check_impratio(impratio: float, flag: str) -> None:
+    if not (math.isfinite(impratio) and impratio > 0):
+        raise UserError(f"{flag} must be a positive number, got {impratio}")
 
 
 def _check_delay(delay_s: float) -> None:
@@ -192,6 +201,7 @@ def run_eval(cmd: EvalCmd) -> None:
     _check_names(cmd.working, cmd.scenario)
     _check_checkpoint(cmd.controller, cmd.checkpoint)
     _check_delay(cmd.action_delay_s)
+    _check_impratio(cmd.impratio, "--impratio")
     for name in ("rollouts", "envs", "threads"):
         if getattr(cmd, name) <= 0:
             raise UserError(f"--{name} must be positive, got {getattr(cmd, name)}")
@@ -266,6 +276,7 @@ def run_train(cfg) -> None:
     if cfg.task.scenario not in SCENARIOS:
         raise UserError(f"unknown scenario {cfg.task.scenario!r} (choose from {', '.join(SCENARIOS)})")
     _check_delay(cfg.task.action_delay_s)
+    _check_impratio(cfg.task.impratio, "--task.impratio")
     if cfg.resume is not None and not Path(cfg.resume).is_file():
         raise UserError(f"checkpoint {str(cfg.resume)!r} not found")
     if cfg.init_from is not None:

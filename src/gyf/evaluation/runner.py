@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import dataclasses
 import json
 import time
 from dataclasses import dataclass
@@ -105,7 +106,7 @@ def run_rollouts(
     sc = scenario if isinstance(scenario, Scenario) else get_scenario(scenario)
     scenario = sc.name
     batch = min(env_cfg.num_envs, rollouts)
-    cfg = EnvCfg(batch, env_cfg.action_delay_s, env_cfg.nthread, env_cfg.noise, env_cfg.randomization)
+    cfg = dataclasses.replace(env_cfg, num_envs=batch)
     env = FallEnv(sc, cfg, seed)
     ctrl = make_controller(controller, batch, checkpoint, policies)
     working_ctrl = make_controller(working, batch, policies=policies) if needs_working_stand_in(ctrl, sc.handover) else None

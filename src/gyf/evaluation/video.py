@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import imageio.v2 as imageio
@@ -32,7 +33,7 @@ def render_rollout(
 
     ``strip``: also write 8 evenly spaced frames side by side as a PNG (for docs).
     """
-    cfg = EnvCfg(1, env_cfg.action_delay_s, 1, env_cfg.noise, env_cfg.randomization)
+    cfg = dataclasses.replace(env_cfg, num_envs=1, nthread=1)
     env = FallEnv(get_scenario(scenario), cfg, seed)
     ctrl = make_controller(controller, 1, checkpoint)
     sc = get_scenario(scenario)

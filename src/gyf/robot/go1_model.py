@@ -31,6 +31,9 @@ BALL_RADIUS_M = 0.10
 # Where an unused ball waits: far above and away, gravity-compensated, never in contact.
 BALL_PARK_POS = (30.0, 30.0, 10.0)
 PHYSICS_DT_S = 0.005
+# Ratio of frictional to normal constraint impedance (elliptic cones): 100 makes friction
+# nearly hard, so feet and bodies do not creep under load.
+IMPRATIO = 100.0
 ROBOT_GEOM_FRICTION = 0.2  # contacts take the larger friction: the ground's decides
 
 
@@ -138,7 +141,7 @@ def go1_xml(scene: SceneCfg = SceneCfg()) -> str:
     legs = "".join(_leg_xml(leg) for leg in c.LEG_NAMES)
     return f"""<mujoco model="go1">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="{PHYSICS_DT_S}" integrator="implicitfast" cone="elliptic" impratio="100"/>
+  <option timestep="{PHYSICS_DT_S}" integrator="implicitfast" cone="elliptic" impratio="{IMPRATIO:g}"/>
   <visual><global offwidth="1280" offheight="720"/></visual>
   <default>
     <default class="robot">

@@ -23,7 +23,7 @@ import numpy as np
 from mujoco import batch as mjbatch
 
 from gyf.robot import go1_constants as c
-from gyf.robot.go1_model import BALL_PARK_POS, PHYSICS_DT_S, SENSED_BODIES, SceneCfg, build_model
+from gyf.robot.go1_model import BALL_PARK_POS, IMPRATIO, PHYSICS_DT_S, SENSED_BODIES, SceneCfg, build_model
 
 CONTROL_DT_S = 0.02  # [PAPER] 50 Hz controllers
 SUBSTEPS = round(CONTROL_DT_S / PHYSICS_DT_S)
@@ -51,6 +51,9 @@ class SimCfg:
     The same equations either way (states agree to 1e-13 after a step). Sparse is ~18 % faster
     on training states here: it keeps the parked ball's 6 DoFs out of the robot's factorization.
     Evaluation keeps "auto", so the published report stays bit-reproducible."""
+    impratio: float = IMPRATIO
+    """Frictional/normal impedance ratio of the contact model. Evaluation keeps the model's 100;
+    training defaults to 10, whose solver converges in fewer iterations (see TaskCfg.impratio)."""
 
 
 @dataclass
@@ -88,10 +91,13 @@ class BatchSim:
             )
         if cfg.jacobian not in JACOBIANS:
             raise ValueError(f"jacobian must be one of {', '.join(JACOBIANS)}, got {cfg.jacobian!r}")
+        if not (math.isfinite(cfg.impratio) and cfg.impratio > 0):
+            raise ValueError(f"impratio must be a positive number, got {cfg.impratio}")
         self.cfg = cfg
         self.n = cfg.num_envs
         self.model = build_model(cfg.scene)
         self.model.opt.jacobian = JACOBIANS[cfg.jacobian]
+        self.model.opt.impratio = cfg.impratio
         self.batch = mjbatch.Batch(self.model, cfg.num_envs, nthread=cfg.nthread)
         m = self.model
         self.nbody = m.nbody

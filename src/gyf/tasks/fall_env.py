@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gyf.controllers.base import PDCommand
+from gyf.robot.go1_model import IMPRATIO
 from gyf.sim.arrays import vec_norm
 from gyf.sim.batch_sim import CONTROL_DT_S, BatchSim, Jacobian, SimCfg, StepRecord
 from gyf.sim.randomization import RandomizationCfg, apply_randomization
@@ -37,6 +38,7 @@ class EnvCfg:
     noise: NoiseCfg = field(default_factory=NoiseCfg)
     randomization: RandomizationCfg = field(default_factory=RandomizationCfg)
     jacobian: Jacobian = "auto"  # see SimCfg.jacobian
+    impratio: float = IMPRATIO  # see SimCfg.impratio
 
 
 @dataclass
@@ -61,7 +63,7 @@ class FallEnv:
         self.cfg = cfg
         self.n = cfg.num_envs
         self.rng = np.random.default_rng(seed)
-        self.sim = BatchSim(SimCfg(cfg.num_envs, cfg.action_delay_s, cfg.nthread, scenario.scene, cfg.jacobian))
+        self.sim = BatchSim(SimCfg(cfg.num_envs, cfg.action_delay_s, cfg.nthread, scenario.scene, cfg.jacobian, cfg.impratio))
         self.kin = Kinematics(scenario.scene)
         self.history = ObsHistory(self.n)
         self.step_count = np.zeros(self.n, dtype=np.int64)

@@ -44,6 +44,9 @@ class TaskCfg:
     randomize: bool = True
     jacobian: Jacobian = "sparse"
     """Training's Jacobian layout (see SimCfg.jacobian): the same physics as evaluation's, faster."""
+    impratio: float = 10.0
+    """Training's contact impedance ratio (evaluation: 100). The solver converges in fewer
+    iterations; policies trained with it are evaluated, and shipped, at 100 (docs/training.md)."""
 
 
 @dataclass
@@ -78,6 +81,7 @@ class RLTask:
             noise=NoiseCfg(enabled=cfg.noise),
             randomization=RandomizationCfg(enabled=cfg.randomize),
             jacobian=cfg.jacobian,
+            impratio=cfg.impratio,
         )
         self.env = FallEnv(get_scenario(cfg.scenario), env_cfg, seed)
         self.n = cfg.num_envs
