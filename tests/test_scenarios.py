@@ -7,6 +7,7 @@ import pytest
 from gyf.tasks.observations import projected_gravity
 from gyf.controllers.base import PDCommand
 from gyf.tasks.fall_env import EnvCfg, FallEnv
+from gyf.tasks.modes import STANDING
 from gyf.tasks.scenarios import SCENARIOS, Kinematics, get_scenario, sample_rising, sample_rolling
 
 
@@ -129,3 +130,25 @@ def test_rising_and_rolling_starts_span_the_path_between_modes():
     for st in (up, over):
         for qpos in st.qpos[:10]:
             assert contacts_with_ground(kin, qpos) == 0 and contacts_with_ground(kin, qpos, -0.0015) > 0
+
+
+def test_train_plus_adds_standing_falls_to_the_paper_mix():
+    """1/5 of train_plus starts on the hind feet (g along -x): half pushed in the air, half struck."""
+    for name, struck in (("train_plus", True), ("train_plus_noball", False)):
+        sc = get_scenario(name)
+        kin = Kinematics(sc.scene)
+        st = sc.sample(kin, np.random.default_rng(8), 2000)
+        upright = projected_gravity(st.qpos[:, 3:7])[:, 0] < -np.cos(0.1) + 1e-9
+        standing = upright & (np.abs(st.qpos[:, 7:19] - STANDING.q) <= 0.1 + 1e-9).all(axis=1)
+        assert 0.17 < standing.mean() < 0.23
+        v = kin.model.joint("ball_free").dofadr[0]
+        ball_speed = np.linalg.norm(st.qvel[standing, v : v + 3], axis=1)
+        base_speed = np.linalg.norm(st.qvel[standing, 0:3], axis=1)
+        pushed = base_speed > 0
+        assert 0.4 < pushed.mean() < 0.6
+        assert base_speed[pushed].min() >= 0.5 and base_speed[pushed].max() <= 1.5
+        if struck:
+            assert (ball_speed[~pushed] >= 1.0).all() and (ball_speed[~pushed] <= 5.0).all()
+            assert (ball_speed[pushed] == 0).all()
+        else:
+            assert (ball_speed == 0).all()

@@ -285,6 +285,38 @@ def _transition_mix(kin, rng, k, ball: bool) -> InitialStates:
     )
 
 
+def _standing_pushed(kin, rng, k) -> InitialStates:
+    """On the hind feet, lowest point 0-0.4 m up, moving at 0.5-1.5 m/s in a random horizontal
+    direction: the robot as it leaves the stage's edge."""
+    st = sample_near_standing(kin, rng, k)
+    st.qpos[:, 2] += rng.uniform(0.0, STAGE_HEIGHT_M, size=k)
+    st.qvel[:, 0:3] = horizontal_dirs(rng, k) * rng.uniform(0.5, 1.5, size=(k, 1))
+    return st
+
+
+def _standing_struck(kin, rng, k, ball: bool) -> InitialStates:
+    """On the hind feet on the ground; with ``ball``, the 10 kg ball comes at 1-5 m/s from a random
+    horizontal direction (the ball scenario's blow)."""
+    st = _near_standing(kin, rng, k, ground_z=0.0)
+    if ball:
+        _launch_ball(kin, st, rng.uniform(1.0, 5.0, size=k), horizontal_dirs(rng, k))
+    return st
+
+
+def _transition_plus_mix(kin, rng, k, ball: bool) -> InitialStates:
+    """The paper's mix (4/5) plus falls from the standing mode (1/5): pushed off a ledge, struck."""
+    return _mixture(
+        kin,
+        rng,
+        k,
+        [
+            (0.8, lambda m: _transition_mix(kin, rng, m, ball)),
+            (0.1, lambda m: _standing_pushed(kin, rng, m)),
+            (0.1, lambda m: _standing_struck(kin, rng, m, ball)),
+        ],
+    )
+
+
 def sample_train(kin, rng, k):
     """The transition controller's training mix: half in the air, a quarter near each flat mode with ball strikes."""
     return _transition_mix(kin, rng, k, ball=True)
@@ -293,6 +325,16 @@ def sample_train(kin, rng, k):
 def sample_train_noball(kin, rng, k):
     """The ablation's training mix: the same starts, no ball strikes near the modes."""
     return _transition_mix(kin, rng, k, ball=False)
+
+
+def sample_train_plus(kin, rng, k):
+    """The training mix plus falls from standing: 4/5 as ``train``, 1/10 pushed off a ledge on the hind feet, 1/10 struck standing."""
+    return _transition_plus_mix(kin, rng, k, ball=True)
+
+
+def sample_train_plus_noball(kin, rng, k):
+    """The ablation's ``train_plus``: the same starts, no ball strikes."""
+    return _transition_plus_mix(kin, rng, k, ball=False)
 
 
 def sample_standup(kin, rng, k):
@@ -455,6 +497,8 @@ SCENARIOS: dict[str, Scenario] = {
         Scenario("train_reversed", sample_train_reversed, _BALL),
         Scenario("train", sample_train, _BALL),
         Scenario("train_noball", sample_train_noball, _BALL),
+        Scenario("train_plus", sample_train_plus, _BALL),
+        Scenario("train_plus_noball", sample_train_plus_noball, _BALL),
         Scenario("standup", sample_standup, SceneCfg(), horizon_s=STANDUP_HORIZON_S),
         Scenario("train_standing", sample_train_standing, SceneCfg()),
         Scenario(
