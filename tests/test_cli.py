@@ -29,6 +29,8 @@ def run_cli(*args):
         (["eval", "--action-delay-s", "0.013"], "multiple of the 5 ms physics step"),
         (["eval", "--action-delay-s", "-0.02"], "multiple of the 5 ms physics step"),
         (["eval", "--controller", "damping", "--checkpoint", "x.pt"], "takes no --checkpoint"),
+        (["eval", "--impratio", "0"], "--impratio must be a positive number"),
+        (["train", "transition", "--task.impratio", "nan"], "--task.impratio must be a positive number"),
         (["train", "transition", "--task.scenario", "moon"], "unknown scenario 'moon'"),
         (["train", "transition", "--resume=/no/such.pt"], "checkpoint '/no/such.pt' not found"),
         (["curves", "--progress", "/no/progress.csv"], "not found"),

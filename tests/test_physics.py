@@ -195,3 +195,39 @@ def test_sparse_and_dense_jacobians_step_the_same_physics():
 def test_unknown_jacobian_layout_is_refused():
     with pytest.raises(ValueError, match="jacobian must be one of"):
         BatchSim(SimCfg(num_envs=1, jacobian="banded"))
+
+
+def test_training_contact_model_lands_the_robot_where_evaluation_does():
+    """impratio 10 (training) against 100 (evaluation): a different solution, the same landing within 1 cm."""
+    states = []
+    for impratio in (100.0, 10.0):
+        sim = BatchSim(SimCfg(num_envs=3, impratio=impratio))
+        assert sim.model.opt.impratio == impratio
+        qvel = np.zeros((3, sim.model.nv))
+        qvel[:, 3] = (-3.0, 0.0, 3.0)
+        qvel[:, 2] = -1.0
+        start(sim, 0.3, REVERSED, qvel)
+        for _ in range(25):  # 0.5 s: landing, and a roll for the spun starts
+            hold(sim, REGULAR.q, 1)
+        states.append(sim.qpos[:, :3].copy())
+    gap = np.linalg.norm(states[0] - states[1], axis=1)
+    assert gap.max() > 1e-6  # the contact model did change
+    assert gap.max() < 0.01
+
+
+def test_non_positive_impratio_is_refused():
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(ValueError, match="impratio must be a positive number"):
+            BatchSim(SimCfg(num_envs=1, impratio=bad))
+
+
+@pytest.mark.parametrize("impratio", [10.0, 100.0])
+def test_a_kp_20_stance_holds_its_place_under_both_contact_models(impratio):
+    """Holding the regular or reversed pose for 5 s, the trunk drifts under 2 cm (impratio 1: 3 cm)."""
+    for nominal in (REGULAR, REVERSED):
+        sim = BatchSim(SimCfg(num_envs=1, impratio=impratio, nthread=1))
+        start(sim, nominal.height_m + 0.005, nominal)
+        hold(sim, nominal.q, 25)  # 0.5 s to land
+        settled = sim.qpos[0, :2].copy()
+        hold(sim, nominal.q, 250)
+        assert np.linalg.norm(sim.qpos[0, :2] - settled) < 0.02
