@@ -236,3 +236,19 @@ def test_standing_episode_fails_once_it_tips_back_after_being_upright():
     s.qpos[:, 3:7] = REGULAR.quat_wxyz  # both now lie flat on four feet (forward axis horizontal)
     s.qpos[:, 2] = REGULAR.height_m
     assert task.terminated().tolist() == [True, False]
+
+
+def test_resume_keeps_the_checkpoints_contact_model(trained, tmp_path):
+    """A run saved before `task.impratio` existed stepped impratio 100 and continues at 100; a newer one keeps its own."""
+    from gyf.cli import _train_default
+
+    _, report = trained
+    state = torch.load(report.checkpoint, weights_only=False)
+    assert state["train_cfg"]["task"]["impratio"] == TINY.task.impratio == 10.0
+    _, cfg, _ = _train_default("transition", ["--resume", str(report.checkpoint)])
+    assert cfg.task.impratio == 10.0
+    del state["train_cfg"]["task"]["impratio"]
+    old = tmp_path / "old.pt"
+    torch.save(state, old)
+    _, cfg, rest = _train_default("transition", ["--resume", str(old), "--max-iterations", "5"])
+    assert cfg.task.impratio == 100.0 and cfg.resume == old and rest == ["--max-iterations", "5"]

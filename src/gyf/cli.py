@@ -49,6 +49,8 @@ class EvalCmd:
     action_delay_s: float = 0.02
     impratio: float = 100.0
     """Contact model's frictional/normal impedance ratio (the report's 100; training uses 10)."""
+    policy: tuple[str, ...] = ()
+    """NAME=FILE replaces a shipped policy wherever the controller loads it, e.g. transition=runs/train/transition/model_latest.pt inside gyf."""
     threads: int = 2
 
 
@@ -153,6 +155,26 @@ def _env_cfg(cmd: EvalCmd):
     )
 
 
+def _policy_overrides(entries: tuple[str, ...], controller: str, working: str) -> dict[str, Path]:
+    """``--policy NAME=FILE`` entries as {name: file}; each name must be a policy the controller
+    (or the working policy that stands in before the handover) loads."""
+    from gyf.controllers.registry import policies_used
+
+    used = tuple(dict.fromkeys((*policies_used(controller), *policies_used(working))))
+    out = {}
+    for entry in entries:
+        name, sep, file = entry.partition("=")
+        if not sep or not file:
+            raise UserError(f"--policy expects NAME=FILE, got {entry!r}")
+        if name not in used:
+            loads = ", ".join(used) if used else "none"
+            raise UserError(f"controller {controller!r} loads no policy {name!r} (it loads: {loads})")
+        if not Path(file).is_file():
+            raise UserError(f"policy file {file!r} not found")
+        out[name] = Path(file)
+    return out
+
+
 def _check_impratio(impratio: float, flag: str) -> None:
     if not (math.isfinite(impratio) and impratio > 0):
         raise UserError(f"{flag} must be a positive number, got {impratio}")
@@ -202,12 +224,14 @@ def run_eval(cmd: EvalCmd) -> None:
     _check_checkpoint(cmd.controller, cmd.checkpoint)
     _check_delay(cmd.action_delay_s)
     _check_impratio(cmd.impratio, "--impratio")
+    policies = _policy_overrides(cmd.policy, cmd.controller, cmd.working)
     for name in ("rollouts", "envs", "threads"):
         if getattr(cmd, name) <= 0:
             raise UserError(f"--{name} must be positive, got {getattr(cmd, name)}")
     _check_writable_dir(cmd.out)
     result = run_rollouts(
-        cmd.controller, cmd.scenario, cmd.rollouts, cmd.seed, _env_cfg(cmd), checkpoint=cmd.checkpoint, working=cmd.working
+        cmd.controller, cmd.scenario, cmd.rollouts, cmd.seed, _env_cfg(cmd), checkpoint=cmd.checkpoint, working=cmd.working,
+        policies=policies,
     )
     write_results(result, cmd.out)
     s = result.summary
@@ -368,12 +392,17 @@ def _train_default(task: str, argv: list[str]):
         raise UserError(f"checkpoint {str(path)!r} not found")
     import torch
 
+    from gyf.robot.go1_model import IMPRATIO
+
     try:
         saved = torch.load(path, weights_only=False, map_location="cpu")
         saved_cfg = saved["train_cfg"]
     except Exception as e:  # noqa: BLE001 - any unreadable file is the user's to fix
         raise UserError(f"cannot read checkpoint {str(path)!r}: {e}") from None
     saved_cfg = {k: v for k, v in saved_cfg.items() if k not in ("resume", "init_from", "init_std")}
+    if "impratio" not in saved_cfg.get("task", {}):
+        # Runs from before the field existed stepped the model's contact model: continue so.
+        saved_cfg["task"] = {**saved_cfg.get("task", {}), "impratio": IMPRATIO}
     base = _apply(cls(), saved_cfg, f"checkpoint {str(path)!r}", "")
     return cls, dataclasses.replace(base, resume=path), argv[:i] + argv[i + 2 :]
 
