@@ -96,3 +96,13 @@ def test_standup_reports_standing_success():
     assert r.summary["standing_success_fraction"] == 0.0  # holding the regular pose never stands up
     assert r.summary["final_mode_fraction"]["regular"] == 1.0
     assert r.contact_series_n.shape == (2, 12 * 50 * 4)
+
+
+def test_disturbance_scenarios_report_whether_the_working_phase_held():
+    """On flat ground the working policy is still on its hind feet after 1 s; damping it collapses."""
+    held = run_rollouts("damping", "ball", 8, seed=0, env_cfg=SMALL, show_progress=False, working="standing")
+    assert held.summary["standing_at_disturbance_fraction"] >= 0.75
+    slumped = run_rollouts("damping", "ball", 8, seed=0, env_cfg=SMALL, show_progress=False, working="damping")
+    assert slumped.summary["standing_at_disturbance_fraction"] == 0.0
+    drop = run_rollouts("damping", "drop", 2, seed=0, env_cfg=EnvCfg(num_envs=2), show_progress=False)
+    assert "standing_at_disturbance_fraction" not in drop.summary  # no disturbance, nothing to hold until

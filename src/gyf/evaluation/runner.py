@@ -113,6 +113,8 @@ def run_rollouts(
     steps = env.horizon_steps
     standup_steps = int(round(STANDUP_WITHIN_S / CONTROL_DT_S))
     stood_up = np.zeros(rollouts, dtype=bool)
+    # Whether the robot was still on its hind feet when the disturbance came (working phase held).
+    standing_at_disturbance = np.zeros(rollouts, dtype=bool)
     peaks = {k: np.full(rollouts, np.nan) for k in METRIC_KEYS}
     final_mode = np.zeros(rollouts, dtype=np.int64)
     unstable_all = np.zeros(rollouts, dtype=bool)
@@ -139,6 +141,8 @@ def run_rollouts(
             if record_states:
                 qpos_all[sl, 0], ball_all[sl, 0] = env.sim.qpos[:k, :19], ~env.ball_gone[:k]
             for step in range(steps):
+                if step == env.disturbance_step:
+                    standing_at_disturbance[sl] = (env.modes() == Mode.STANDING)[:k]
                 cmd = ctrl.act(obs)
                 # The paper reports peaks "when falling": a controller that knows when the fall is
                 # over (a guardian choosing recovery) ends the peaks there.
@@ -176,6 +180,9 @@ def run_rollouts(
     summary = _summarize(controller, scenario, rollouts, seed, peaks, final_mode, unstable_all, wall)
     if working_ctrl is not None:
         summary["working_policy"] = working
+    if sc.disturbance != "none":
+        ok = ~unstable_all
+        summary["standing_at_disturbance_fraction"] = float(standing_at_disturbance[ok].mean()) if ok.any() else 0.0
     if scenario == "standup":
         ok = ~unstable_all
         success = stood_up & (final_mode == Mode.STANDING)
