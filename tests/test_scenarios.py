@@ -90,11 +90,15 @@ def test_stage_robot_stands_on_hind_feet_at_the_0_4_m_edge():
     assert (g[:, 0] < -0.99).all()  # nose up
 
 
-def test_stage_push_sends_the_robot_towards_the_drop_and_hands_over():
-    env, _, (vel_before, _) = run_working_phase("stage", 8, seed=3)
-    gain = env.sim.qvel[:, 0] - vel_before[:, 0]
-    assert (gain > 0.3).all() and (gain < 1.7).all()  # the 0.5-1.5 m/s push, +x, plus one step of motion
-    assert env.active.all()
+def test_stage_starts_moving_towards_the_drop_and_hands_over_at_once():
+    sc = get_scenario("stage")
+    st = sc.sample(Kinematics(sc.scene), np.random.default_rng(3), 200)
+    assert (st.qvel[:, 0] >= 0.5).all() and (st.qvel[:, 0] <= 1.5).all()  # the 0.5-1.5 m/s push, +x
+    assert st.qvel[:, 0].min() < 0.6 and st.qvel[:, 0].max() > 1.4
+    np.testing.assert_array_equal(st.qvel[:, 1:], 0.0)  # the whole robot translates, nothing spins
+    env = FallEnv(sc, EnvCfg(num_envs=4), seed=3)
+    env.reset()
+    assert env.active.all() and env.disturbance_step == 0
 
 
 def test_training_starts_near_modes_launch_side_balls():

@@ -701,7 +701,7 @@ def _method_notes(cfg: ReproduceCfg) -> str:
     if cfg.plain_damping:
         lines.append(
             "* **Damping from the handover** (`damping`): the built-in damping controller taking over at the "
-            "scenario's handover (the push, the ball's first contact, or the start), the working policy standing "
+            "scenario's handover (the ball's first contact, or the start), the working policy standing "
             "before it: `gyf suite`'s Damping."
         )
     lines += [

@@ -126,10 +126,8 @@ class FallEnv:
         return EnvStep(self.history.push(obs), rec, was_active, unstable)
 
     def _disturb(self, ids: np.ndarray) -> None:
-        """The scenario's disturbance after the working phase: a ball strike or a push towards +x."""
+        """The scenario's disturbance after the working phase: a ball strike."""
         sc, s = self.scenario, self.sim
-        if sc.handover == "disturbance":
-            self.active[ids] = True
         if sc.disturbance_probability < 1.0:  # drawn only then: scenarios that always strike keep their random stream
             ids = ids[self.rng.random(len(ids)) < sc.disturbance_probability]
             if not ids.size:
@@ -141,8 +139,6 @@ class FallEnv:
             self.ball_gone[ids] = False
             self.ball_touched[ids] = False
             self.ball_launch_step[ids] = self.step_count[ids]
-        elif sc.disturbance == "push":
-            s.qvel[ids, 0] += self.rng.uniform(*sc.push_speed_m_s, size=len(ids))
 
     def _update_ball(self, rec: StepRecord) -> None:
         """Hand over at first contact; take the ball away once it has left the robot (or missed)."""

@@ -23,7 +23,8 @@ BALL_START_DISTANCE_M = 0.40  # horizontal distance of the ball centre from the 
 DROP_CLEARANCE_M = 0.10  # [PAPER] lowest point 0.1 m above the ground
 EVAL_HORIZON_S = 3.0
 STANDUP_HORIZON_S = 12.0
-WORKING_S = 1.0  # the working policy stands this long before the ball or the push
+WORKING_S = 1.0  # the working policy stands this long before the ball
+STAGE_PUSH_M_S = (0.5, 1.5)  # speed towards the drop at the start of `stage`
 # Planner data (paper, "Data collection"): the working policy rises (the standing task counts a
 # rise within 2 s as a success) and then stands 2 s before the ball; 6 s more leave time for the
 # fall, settling and the recovery. A fifth of the rollouts get no ball, so standing is not
@@ -168,12 +169,14 @@ def _yawed(nominal: NominalState, yaw: np.ndarray) -> np.ndarray:
 
 
 def sample_stage(kin: Kinematics, rng: np.random.Generator, k: int) -> InitialStates:
-    """On the hind feet at the edge (x = 0) of the 0.4 m stage, pushed over it after standing 1 s.
+    """On the hind feet at the edge (x = 0) of the 0.4 m stage, pushed over it at 0.5-1.5 m/s from the start.
 
     Standing pose with small joint and tilt noise, facing the drop or away from it
     (heading 0 or pi, +-0.2 rad), so that both hind feet stand on the stage, the
-    nearer one 0-3 cm from the edge. The push (``Scenario.push_speed_m_s``) sends
-    the whole robot towards the drop (+x).
+    nearer one 0-3 cm from the edge; the whole robot moves towards the drop (+x) at
+    STAGE_PUSH_M_S. The push comes at the start, not after a working phase: the working
+    policy's own stance differs from the nominal pose, and settling into it walks the
+    robot off the edge within a second (docs/simulation.md).
     """
     st = _near_standing(kin, rng, k, ground_z=STAGE_HEIGHT_M)
     heading = rng.choice([0.0, np.pi], size=k) + rng.uniform(-0.2, 0.2, size=k)
@@ -185,6 +188,7 @@ def sample_stage(kin: Kinematics, rng: np.random.Generator, k: int) -> InitialSt
         st.qpos[i, 0] += -edge_gap[i] - feet[:, 0].max()
         st.qpos[i, 1] -= feet[:, 1].mean()
     _rest_on(kin, st, STAGE_HEIGHT_M, 0.001)
+    st.qvel[:, 0] = rng.uniform(*STAGE_PUSH_M_S, size=k)
     return st
 
 
@@ -458,9 +462,9 @@ class Scenario:
     """A start distribution plus what happens after it.
 
     For ``working_s`` the working policy drives; then the disturbance (a ball
-    launched at the robot, or a push) comes, and ``horizon_s`` more seconds are
-    simulated. The controller under test takes over at ``handover``: at the start,
-    at the disturbance, or at the ball's first contact. Metrics cover the steps
+    launched at the robot) comes, and ``horizon_s`` more seconds are
+    simulated. The controller under test takes over at ``handover``: at the start
+    or at the ball's first contact. Metrics cover the steps
     from the handover on. ``disturbance_probability`` is the share of rollouts the
     disturbance reaches (the others keep standing; the handover still happens).
     """
@@ -468,12 +472,11 @@ class Scenario:
     name: str
     sample: Callable[[Kinematics, np.random.Generator, int], InitialStates]
     scene: SceneCfg
-    handover: Literal["start", "disturbance", "ball_contact"] = "start"
+    handover: Literal["start", "ball_contact"] = "start"
     horizon_s: float = EVAL_HORIZON_S
     working_s: float = 0.0
-    disturbance: Literal["none", "ball", "push"] = "none"
+    disturbance: Literal["none", "ball"] = "none"
     ball_speed_m_s: tuple[float, float] = (1.0, 5.0)
-    push_speed_m_s: tuple[float, float] = (0.5, 1.5)
     disturbance_probability: float = 1.0
 
     @property
@@ -485,7 +488,7 @@ _BALL = SceneCfg(ball=True)
 SCENARIOS: dict[str, Scenario] = {
     s.name: s
     for s in (
-        Scenario("stage", sample_stage, SceneCfg(stage=True), "disturbance", working_s=WORKING_S, disturbance="push"),
+        Scenario("stage", sample_stage, SceneCfg(stage=True)),
         Scenario("ball", sample_ball, _BALL, "ball_contact", working_s=WORKING_S, disturbance="ball"),
         # The paper's fixed-speed ball (contact-force curves, ablation).
         Scenario(
