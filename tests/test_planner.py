@@ -34,7 +34,7 @@ from gyf.tasks.scenarios import get_scenario
 # regular pose held by PD is knocked over by the ball, so the rollouts fall.
 TINY = PlannerDataCfg(
     rollouts=6, num_envs=4, nthread=1, working="hold-regular", recovery="hold-reversed", working_s=0.2, horizon_s=0.8,
-    ball_probability=0.75, drop_fraction=0.0, standing_fraction=0.0,
+    ball_probability=0.75, drop_fraction=0.0, standing_fraction=0.0, ledge_fraction=0.0,
 )
 
 
@@ -46,11 +46,15 @@ def tiny_data():
 # --- rules --------------------------------------------------------------------------
 
 
-def run_machine(acc, prev_h, mode, armed):
+def run_machine(acc, prev_h, mode, armed, airborne=None, airborne_steps=0):
     """Feed one env's hand-built sequences (T,) through the label machine; (cmd, sigma, prev_sigma, done) as (T,) arrays."""
-    m = LabelStateMachine(1)
+    m = LabelStateMachine(1, airborne_steps)
     m.reset(np.arange(1))
-    rows = [m.step(np.array([a]), np.array([h]), np.array([md]), np.array([ar])) for a, h, md, ar in zip(acc, prev_h, mode, armed)]
+    airborne = np.zeros(len(acc), dtype=bool) if airborne is None else airborne
+    rows = [
+        m.step(np.array([a]), np.array([h]), np.array([md]), np.array([ar]), np.array([air]))
+        for a, h, md, ar, air in zip(acc, prev_h, mode, armed, airborne)
+    ]
     return tuple(np.array([getattr(r, k)[0] for r in rows]) for k in ("cmd", "sigma", "prev_sigma", "done"))
 
 
@@ -86,6 +90,24 @@ def test_label_machine_regular_start_does_not_end_a_rollout_and_a_small_knock_is
     acc = np.full(T, FALL_ACC_M_S2 - 1.0)
     cmd, sigma, _, done = run_machine(acc, np.full(T, 0.30), np.full(T, Mode.REGULAR), np.ones(T, dtype=bool))
     assert (sigma == Skill.WORKING).all() and (cmd == 0).all() and not done.any()
+
+
+def test_label_machine_can_take_a_free_fall_for_a_fall_once_armed():
+    """Over an edge |a| reads 9.8 (no spike): with airborne_steps = 3, 3 steps with no foot down switch the target."""
+    T = 12
+    airborne = np.zeros(T, dtype=bool)
+    airborne[1:3] = True  # a 2-step hop while not armed, then one while armed: neither is a fall
+    airborne[4:6] = True
+    airborne[7:] = True  # over the edge
+    armed = np.arange(T) >= 4
+    args = (np.full(T, 9.8), np.full(T, 0.45), np.full(T, Mode.NONE))
+    _, sigma, _, _ = run_machine(*args, armed, airborne, airborne_steps=3)
+    assert (sigma[:9] == Skill.WORKING).all() and (sigma[9:] == Skill.TRANSITION).all()
+    # Off by default (the shipped planner's rules), and never before the trigger is armed.
+    _, sigma, _, _ = run_machine(*args, armed, airborne)
+    assert (sigma == Skill.WORKING).all()
+    _, sigma, _, _ = run_machine(*args, np.zeros(T, bool), np.ones(T, bool), airborne_steps=3)
+    assert (sigma == Skill.WORKING).all()
 
 
 def test_label_machine_treats_a_robot_on_its_back_as_fallen_even_without_a_spike():

@@ -80,6 +80,12 @@ class PlannerDataCfg:
     rollouts all start near the regular mode, and a planner that had never seen a fresh
     environment standing took the ``stage`` and ``ball`` starts for falls and left the working
     policy at the first step."""
+    ledge_fraction: float = 0.0
+    """Share of the rollouts that start as the ``stage`` scenario does, on the hind feet at the edge,
+    pushed over it (an experiment, off in the shipped planner: docs/training.md, "The planner")."""
+    airborne_steps: int = 0
+    """Steps with no foot on the ground that label a fall, besides the acceleration rule (0: off).
+    Over an edge the trunk is in free fall until the impact, which the acceleration rule misses."""
     standing_working_s: float = 2.0
     height_input_noise_m: float = 0.02
     """Std of the Gaussian noise on the previous-height input (about the planner's expected error)."""
@@ -170,13 +176,22 @@ def collect(cfg: PlannerDataCfg, show_progress: bool = True) -> PlannerDataset:
         raise UserError(
             f"--collect.standing-fraction must be in [0, 1 - drop fraction), got {cfg.standing_fraction}"
         )
+    if cfg.airborne_steps < 0:
+        raise UserError(f"--collect.airborne-steps must be 0 (off) or positive, got {cfg.airborne_steps}")
+    if not 0.0 <= cfg.ledge_fraction < 1.0 - cfg.drop_fraction - cfg.standing_fraction:
+        raise UserError(
+            f"--collect.ledge-fraction must be in [0, 1 - drop and standing fractions), got {cfg.ledge_fraction}"
+        )
     sc = dataclasses.replace(
         get_scenario("planner"), working_s=cfg.working_s, horizon_s=cfg.horizon_s, disturbance_probability=cfg.ball_probability
     )
     drops = int(round(cfg.drop_fraction * cfg.rollouts))
     standing = int(round(cfg.standing_fraction * cfg.rollouts))
+    ledges = int(round(cfg.ledge_fraction * cfg.rollouts))
     t0 = time.perf_counter()
-    parts = [_collect_pass(cfg, sc, cfg.rollouts - drops - standing, cfg.seed, falling=False, show_progress=show_progress)]
+    parts = [
+        _collect_pass(cfg, sc, cfg.rollouts - drops - standing - ledges, cfg.seed, falling=False, show_progress=show_progress)
+    ]
     ball_s = [cfg.working_s]  # when each part's ball comes
     if standing:
         standing_sc = dataclasses.replace(
@@ -188,12 +203,16 @@ def collect(cfg: PlannerDataCfg, show_progress: bool = True) -> PlannerDataset:
     if drops:
         drop_sc = dataclasses.replace(get_scenario("drop"), horizon_s=cfg.horizon_s)
         parts.append(_collect_pass(cfg, drop_sc, drops, cfg.seed + 1, falling=True, show_progress=show_progress))
+        ball_s.append(0.0)  # drops have no ball
+    if ledges:
+        ledge_sc = dataclasses.replace(get_scenario("stage"), horizon_s=cfg.horizon_s)
+        parts.append(_collect_pass(cfg, ledge_sc, ledges, cfg.seed + 3, falling=False, show_progress=show_progress))
+        ball_s.append(0.0)  # no ball either
     rollouts = [r for p in parts for r in p[0]]
     ball = np.concatenate([p[1] for p in parts])
     end = np.concatenate([p[2] for p in parts]).astype(np.int8)
     discarded = sum(p[3] for p in parts)
     wall = time.perf_counter() - t0
-    ball_s.append(0.0)  # drops have no ball
     ball_step = np.concatenate([np.full(len(p[0]), int(round(t / CONTROL_DT_S))) for p, t in zip(parts, ball_s)])
     return _assemble(rollouts, ball, end, cfg, discarded, wall, ball_step)
 
@@ -211,7 +230,7 @@ def _collect_pass(cfg: PlannerDataCfg, sc, rollouts: int, seed: int, falling: bo
     height_rng = np.random.default_rng([seed, 1])  # apart from the env's stream
     max_steps = env.horizon_steps
     buf = _RolloutBuffer(n, max_steps)
-    labels = LabelStateMachine(n)
+    labels = LabelStateMachine(n, cfg.airborne_steps)
     everyone = np.arange(n)
     obs = env.reset()
     for c in controllers:
@@ -245,7 +264,7 @@ def _collect_pass(cfg: PlannerDataCfg, sc, rollouts: int, seed: int, falling: bo
             # A spike counts as a fall once the robot has stood up or the working phase is over,
             # not during the rise itself.
             armed = stood | (env.step_count >= env.disturbance_step)
-            lab = labels.step(peak_acc, prev_h, mode, armed)
+            lab = labels.step(peak_acc, prev_h, mode, armed, ~env.foot_contact.any(axis=1))
             h_in = prev_h + height_rng.normal(0.0, cfg.height_input_noise_m, size=n)
             ids = np.flatnonzero(running)
             buf.write(

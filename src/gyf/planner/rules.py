@@ -6,8 +6,9 @@ controller, 2 recovery controller. The high-level command cmd uses the same numb
 Per rollout, at every 50 Hz step k:
 
 * the target sigma_hat is the working policy until the trunk's acceleration passes
-  ``FALL_ACC_M_S2`` (once the trigger is armed, see ``LabelStateMachine``) or the robot is
-  found in the reversed mode; from then on the transition controller;
+  ``FALL_ACC_M_S2`` (or, where enabled, no foot has touched the ground for ``airborne_steps``;
+  once the trigger is armed, see ``LabelStateMachine``), or the robot is found in the reversed
+  mode; from then on the transition controller;
 * cmd becomes 1 once the previous step's target was the transition controller and the
   previous CoM height was below ``LOW_HEIGHT_M`` (``update_cmd``);
 * cmd becomes 2, and the target the recovery controller, once cmd is 1 and the robot has
@@ -97,13 +98,17 @@ class Labels:
 class LabelStateMachine:
     """The data-collection rules over a batch of rollouts, one step at a time."""
 
-    def __init__(self, num_envs: int):
+    def __init__(self, num_envs: int, airborne_steps: int = 0):
+        """airborne_steps: steps with no foot down that count as a fall once armed (0: never). A robot
+        going over an edge is in free fall, |a| ~ 9.8 m/s² under FALL_ACC_M_S2, until the impact."""
         self.n = num_envs
+        self.airborne_steps = airborne_steps
         self.cmd = np.zeros(num_envs, dtype=np.int64)
         self.sigma = np.zeros(num_envs, dtype=np.int64)  # the last step's target
         self.fallen = np.zeros(num_envs, dtype=bool)
         self.reversed_steps = np.zeros(num_envs, dtype=np.int64)
         self.regular_steps = np.zeros(num_envs, dtype=np.int64)
+        self.air_steps = np.zeros(num_envs, dtype=np.int64)
 
     def reset(self, ids: np.ndarray, falling: bool = False) -> None:
         """New rollouts in ``ids``: cmd 0, the working policy as the previous choice (as a fresh
@@ -113,20 +118,27 @@ class LabelStateMachine:
         self.fallen[ids] = falling
         self.reversed_steps[ids] = 0
         self.regular_steps[ids] = 0
+        self.air_steps[ids] = 0
 
-    def step(self, peak_acc_m_s2: np.ndarray, prev_height_m: np.ndarray, mode: np.ndarray, armed: np.ndarray) -> Labels:
+    def step(
+        self, peak_acc_m_s2: np.ndarray, prev_height_m: np.ndarray, mode: np.ndarray, armed: np.ndarray, airborne: np.ndarray
+    ) -> Labels:
         """Labels of step k, all (n,).
 
         peak_acc_m_s2: peak |a| of the trunk during the step that led to state k;
         prev_height_m: true CoM height at step k - 1; mode: ``FallEnv.modes()`` at step k;
-        armed: bool, where an acceleration spike counts as a fall (not during the rise).
+        armed: bool, where an acceleration spike or a flight counts as a fall (not during the rise);
+        airborne: bool, no foot in contact at step k.
         """
         prev_sigma = self.sigma.copy()
         self.reversed_steps = np.where(mode == Mode.REVERSED, self.reversed_steps + 1, 0)
         self.regular_steps = np.where(mode == Mode.REGULAR, self.regular_steps + 1, 0)
         self.cmd = update_cmd(self.cmd, prev_sigma, prev_height_m, self.reversed_steps >= SETTLE_STEPS)
+        self.air_steps = np.where(airborne, self.air_steps + 1, 0)
+        spike = peak_acc_m_s2 > FALL_ACC_M_S2
         # The working policy never drives a robot on its back, whatever the acceleration said.
-        self.fallen |= (armed & (peak_acc_m_s2 > FALL_ACC_M_S2)) | (mode == Mode.REVERSED)
+        flight = (self.air_steps >= self.airborne_steps) if self.airborne_steps > 0 else False
+        self.fallen |= (armed & (spike | flight)) | (mode == Mode.REVERSED)
         self.sigma = np.where(
             self.cmd == 2, Skill.RECOVERY, np.where(self.fallen, Skill.TRANSITION, Skill.WORKING)
         ).astype(np.int64)
