@@ -137,14 +137,14 @@ def test_rising_and_rolling_starts_span_the_path_between_modes():
 
 
 def test_train_plus_adds_standing_falls_to_the_paper_mix():
-    """1/5 of train_plus starts on the hind feet (g along -x): half pushed in the air, half struck."""
-    for name, struck in (("train_plus", True), ("train_plus_noball", False)):
+    """1/5 of train_plus starts on the hind feet (g along -x; train_standing_falls: 1/2), half pushed in the air, half struck."""
+    for name, struck, share in (("train_plus", True, 0.2), ("train_plus_noball", False, 0.2), ("train_standing_falls", True, 0.5)):
         sc = get_scenario(name)
         kin = Kinematics(sc.scene)
         st = sc.sample(kin, np.random.default_rng(8), 2000)
         upright = projected_gravity(st.qpos[:, 3:7])[:, 0] < -np.cos(0.1) + 1e-9
         standing = upright & (np.abs(st.qpos[:, 7:19] - STANDING.q) <= 0.1 + 1e-9).all(axis=1)
-        assert 0.17 < standing.mean() < 0.23
+        assert abs(standing.mean() - share) < 0.03
         v = kin.model.joint("ball_free").dofadr[0]
         ball_speed = np.linalg.norm(st.qvel[standing, v : v + 3], axis=1)
         base_speed = np.linalg.norm(st.qvel[standing, 0:3], axis=1)

@@ -307,16 +307,16 @@ def _standing_struck(kin, rng, k, ball: bool) -> InitialStates:
     return st
 
 
-def _transition_plus_mix(kin, rng, k, ball: bool) -> InitialStates:
-    """The paper's mix (4/5) plus falls from the standing mode (1/5): pushed off a ledge, struck."""
+def _transition_plus_mix(kin, rng, k, ball: bool, standing_share: float = 0.2) -> InitialStates:
+    """The paper's mix plus falls from the standing mode (``standing_share``, half pushed off a ledge, half struck)."""
     return _mixture(
         kin,
         rng,
         k,
         [
-            (0.8, lambda m: _transition_mix(kin, rng, m, ball)),
-            (0.1, lambda m: _standing_pushed(kin, rng, m)),
-            (0.1, lambda m: _standing_struck(kin, rng, m, ball)),
+            (1.0 - standing_share, lambda m: _transition_mix(kin, rng, m, ball)),
+            (standing_share / 2, lambda m: _standing_pushed(kin, rng, m)),
+            (standing_share / 2, lambda m: _standing_struck(kin, rng, m, ball)),
         ],
     )
 
@@ -339,6 +339,11 @@ def sample_train_plus(kin, rng, k):
 def sample_train_plus_noball(kin, rng, k):
     """The ablation's ``train_plus``: the same starts, no ball strikes."""
     return _transition_plus_mix(kin, rng, k, ball=False)
+
+
+def sample_train_standing_falls(kin, rng, k):
+    """Falls from standing first: 1/2 as ``train``, 1/4 pushed off a ledge on the hind feet, 1/4 struck standing."""
+    return _transition_plus_mix(kin, rng, k, ball=True, standing_share=0.5)
 
 
 def sample_standup(kin, rng, k):
@@ -502,6 +507,7 @@ SCENARIOS: dict[str, Scenario] = {
         Scenario("train_noball", sample_train_noball, _BALL),
         Scenario("train_plus", sample_train_plus, _BALL),
         Scenario("train_plus_noball", sample_train_plus_noball, _BALL),
+        Scenario("train_standing_falls", sample_train_standing_falls, _BALL),
         Scenario("standup", sample_standup, SceneCfg(), horizon_s=STANDUP_HORIZON_S),
         Scenario("train_standing", sample_train_standing, SceneCfg()),
         Scenario(
