@@ -110,3 +110,10 @@ def test_curves_compares_runs_against_wall_clock(tmp_path):
     (tmp_path / "short.csv").write_text("iteration,env_steps\n1,2\n")
     code, _, err = run_cli("curves", "--progress", str(tmp_path / "short.csv"), "--out", str(out))
     assert code == 2 and "lacks the column(s) wall_s" in err
+
+
+def test_policy_flag_repeats_and_every_entry_counts():
+    from gyf.cli import EvalCmd, _parse
+
+    cmd = _parse("eval", EvalCmd, ["--policy", "transition=a.pt", "--policy", "planner=b.pt"])
+    assert cmd.policy == ("transition=a.pt", "planner=b.pt")

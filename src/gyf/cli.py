@@ -18,7 +18,7 @@ import sys
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Literal
+from typing import Annotated, Any, Callable, Literal
 
 import tyro
 
@@ -49,8 +49,8 @@ class EvalCmd:
     action_delay_s: float = 0.02
     impratio: float = 100.0
     """Contact model's frictional/normal impedance ratio (the report's 100; training uses 10)."""
-    policy: tuple[str, ...] = ()
-    """NAME=FILE replaces a shipped policy wherever the controller loads it, e.g. transition=runs/train/transition/model_latest.pt inside gyf."""
+    policy: Annotated[tuple[str, ...], tyro.conf.UseAppendAction] = ()
+    """NAME=FILE replaces a shipped policy wherever the controller loads it, e.g. transition=runs/train/transition/model_latest.pt inside gyf; repeat the flag for several."""
     threads: int = 2
 
 
