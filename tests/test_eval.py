@@ -106,3 +106,16 @@ def test_disturbance_scenarios_report_whether_the_working_phase_held():
     assert slumped.summary["standing_at_disturbance_fraction"] == 0.0
     drop = run_rollouts("damping", "drop", 2, seed=0, env_cfg=EnvCfg(num_envs=2), show_progress=False)
     assert "standing_at_disturbance_fraction" not in drop.summary  # no disturbance, nothing to hold until
+
+
+def test_summary_and_csv_name_the_body_that_bore_each_peak(tmp_path):
+    r = run_rollouts("damping", "drop", 8, seed=0, env_cfg=SMALL, show_progress=False)
+    shares = r.summary["peak_contact_body_fraction"]
+    assert abs(sum(shares.values()) - 1.0) < 1e-9 and list(shares.values()) == sorted(shares.values(), reverse=True)
+    assert (r.peak_contact_body >= 0).all()  # a limp robot dropped from 0.1 m always lands on more than its feet
+    write_results(r, tmp_path)
+    rows = (tmp_path / "rollouts.csv").read_text().splitlines()
+    assert rows[0].split(",")[5] == "peak_contact_body"
+    from gyf.robot.go1_model import SENSED_BODIES
+
+    assert all(row.split(",")[5] in SENSED_BODIES for row in rows[1:])

@@ -46,3 +46,19 @@ def test_accumulator_peaks_net_force_and_series():
     np.testing.assert_allclose(r.peak_contact_force_n, [7.0, 2.0])
     np.testing.assert_allclose(r.contact_force_series_n[0], [1.0, 7.0, 0.5, 3.5])
     np.testing.assert_allclose(r.torque_series_nm[0], [0.0, 5.0, 0.0, 5.0])
+
+
+def test_accumulator_names_the_body_that_bore_the_peak():
+    """Two envs, 3 bodies, 2 substeps; the peak is the step's largest total, its body the largest share of it."""
+    acc = MetricAccumulator(num_envs=2, num_steps=2, substeps=2, dt_s=0.01, base_mass_kg=np.ones(2))
+    still = np.zeros((2, 2, 3))
+    per_body = np.zeros((2, 2, 3))
+    per_body[0, 1] = [1.0, 6.0, 2.0]  # env 0: total 9 on body 1
+    acc.update(still, per_body.sum(-1), np.zeros((2, 2, 12)), body_contact_n=per_body)
+    later = np.zeros((2, 2, 3))
+    later[0, 0] = [5.0, 0.0, 3.0]  # total 8 < 9: the peak stays body 1's
+    later[1, 1] = [0.0, 0.0, 4.0]  # env 1's only contact, on body 2, but not counted (inactive)
+    acc.update(still, later.sum(-1), np.zeros((2, 2, 12)), active=np.array([True, False]), body_contact_n=later)
+    r = acc.result()
+    np.testing.assert_array_equal(r.peak_contact_body, [1, -1])
+    np.testing.assert_allclose(r.peak_contact_force_n, [9.0, 0.0])

@@ -244,6 +244,9 @@ def run_eval(cmd: EvalCmd) -> None:
         table.add_row(k, "-" if mean is None else f"{mean:.1f}", "-" if std is None else f"{std:.1f}")
     for mode, frac in s["final_mode_fraction"].items():
         table.add_row(f"final mode {mode}", f"{100 * frac:.1f} %", "")
+    top = list(s["peak_contact_body_fraction"].items())[:3]
+    if top:
+        table.add_row("peak contact borne by", ", ".join(f"{b} {100 * f:.0f} %" for b, f in top), "")
     if "standing_at_disturbance_fraction" in s:
         table.add_row("on the hind feet when the disturbance came", f"{100 * s['standing_at_disturbance_fraction']:.1f} %", "")
     if "standing_success_fraction" in s:

@@ -54,6 +54,9 @@ class RolloutMetrics:
     peak_base_acc_m_s2: np.ndarray
     contact_force_series_n: np.ndarray
     torque_series_nm: np.ndarray
+    peak_contact_body: np.ndarray
+    """(n,) int: the body (index into the per-body contacts given) bearing the most force at the
+    peak-contact substep, -1 where nothing but the feet touched."""
 
 
 class MetricAccumulator:
@@ -66,16 +69,25 @@ class MetricAccumulator:
         self.peak_jerk = np.zeros(num_envs)
         self.peak_acc = np.zeros(num_envs)
         self.prev_acc: np.ndarray | None = None
+        self.peak_body = np.full(num_envs, -1, dtype=np.int64)
         self.contact_series = np.zeros((num_envs, num_steps * substeps), dtype=np.float32)
         self.torque_series = np.zeros((num_envs, num_steps * substeps), dtype=np.float32)
         self.k = 0
         self.substeps = substeps
 
-    def update(self, acc_w: np.ndarray, contact_n: np.ndarray, torque: np.ndarray, active: np.ndarray | None = None) -> None:
+    def update(
+        self,
+        acc_w: np.ndarray,
+        contact_n: np.ndarray,
+        torque: np.ndarray,
+        active: np.ndarray | None = None,
+        body_contact_n: np.ndarray | None = None,
+    ) -> None:
         """acc_w (n, S, 3) kinematic acceleration, contact_n (n, S) non-foot force, torque (n, S, 12).
 
         active (n,) bool: rollouts whose peaks this step counts towards (default all); the
-        series record every step.
+        series record every step. body_contact_n (n, S, B): the same force per body, to record
+        which body bears the peak.
         """
         acc_mag = vec_norm(acc_w)
         if self.prev_acc is None:
@@ -87,7 +99,12 @@ class MetricAccumulator:
             active = np.ones(len(acc_w), dtype=bool)
         self.peak_jerk = np.where(active, np.maximum(self.peak_jerk, jerk.max(axis=1)), self.peak_jerk)
         self.peak_acc = np.where(active, np.maximum(self.peak_acc, acc_mag.max(axis=1)), self.peak_acc)
-        self.peak_contact = np.where(active, np.maximum(self.peak_contact, contact_n.max(axis=1)), self.peak_contact)
+        step_peak = contact_n.max(axis=1)
+        if body_contact_n is not None:
+            at = contact_n.argmax(axis=1)
+            top = body_contact_n[np.arange(len(at)), at].argmax(axis=1)
+            self.peak_body = np.where(active & (step_peak > self.peak_contact), top, self.peak_body)
+        self.peak_contact = np.where(active, np.maximum(self.peak_contact, step_peak), self.peak_contact)
         s = slice(self.k * self.substeps, (self.k + 1) * self.substeps)
         self.contact_series[:, s] = contact_n
         self.torque_series[:, s] = vec_norm(torque)
@@ -101,4 +118,5 @@ class MetricAccumulator:
             peak_base_acc_m_s2=self.peak_acc.copy(),
             contact_force_series_n=self.contact_series,
             torque_series_nm=self.torque_series,
+            peak_contact_body=self.peak_body.copy(),
         )

@@ -29,8 +29,9 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, Ti
 
 from gyf.controllers.base import Controller, FallAware, mix_commands
 from gyf.controllers.registry import make_controller
-from gyf.evaluation.metrics import MetricAccumulator, ground_contact_force, kinematic_acc
-from gyf.robot.go1_model import PHYSICS_DT_S
+from gyf.evaluation.metrics import MetricAccumulator, kinematic_acc
+from gyf.robot.go1_model import PHYSICS_DT_S, SENSED_BODIES
+from gyf.sim.arrays import vec_norm
 from gyf.sim.batch_sim import CONTROL_DT_S, SUBSTEPS
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.modes import MODE_NAMES, Mode
@@ -61,6 +62,7 @@ class EvalResult:
     unstable: np.ndarray  # (N,) bool
     contact_series_n: np.ndarray  # (N, T) float32
     torque_series_nm: np.ndarray  # (N, T) float32
+    peak_contact_body: np.ndarray  # (N,) index into SENSED_BODIES bearing the peak contact, -1: none
     wall_s: float
     states: RolloutStates | None = None  # with record_states only
 
@@ -118,6 +120,7 @@ def run_rollouts(
     peaks = {k: np.full(rollouts, np.nan) for k in METRIC_KEYS}
     final_mode = np.zeros(rollouts, dtype=np.int64)
     unstable_all = np.zeros(rollouts, dtype=bool)
+    peak_body = np.full(rollouts, -1, dtype=np.int64)
     contact = np.zeros((rollouts, steps * SUBSTEPS), dtype=np.float32)
     torque = np.zeros((rollouts, steps * SUBSTEPS), dtype=np.float32)
     if record_states:
@@ -152,11 +155,13 @@ def run_rollouts(
                     cmd = mix_commands(env.active, cmd, working_ctrl.act(obs))
                 out = env.step(cmd)
                 r = out.record
+                body_contact = vec_norm(r.ground_contact_w)  # (n, S, B)
                 acc.update(
                     kinematic_acc(r.base_acc_w),
-                    ground_contact_force(r.ground_contact_w),
+                    body_contact.sum(axis=-1),
                     r.torque,
                     (out.active | env.active) & falling,  # from the handover step on (the ball's first contact)
+                    body_contact,
                 )
                 bad |= out.unstable
                 obs = out.obs_history
@@ -171,6 +176,7 @@ def run_rollouts(
                 vals[~ok] = np.nan
                 peaks[key][sl] = vals
             final_mode[sl] = np.where(ok, env.modes()[:k], Mode.NONE)
+            peak_body[sl] = res.peak_contact_body[:k]
             stood_up[sl] = standing_by[:k]
             unstable_all[sl] = bad[:k]
             contact[sl] = res.contact_force_series_n[:k]
@@ -178,6 +184,7 @@ def run_rollouts(
             progress.update(task, advance=k)
     wall = time.perf_counter() - t0
     summary = _summarize(controller, scenario, rollouts, seed, peaks, final_mode, unstable_all, wall)
+    summary["peak_contact_body_fraction"] = peak_body_fractions(peak_body[~unstable_all])
     if working_ctrl is not None:
         summary["working_policy"] = working
     if sc.disturbance != "none":
@@ -188,7 +195,20 @@ def run_rollouts(
         success = stood_up & (final_mode == Mode.STANDING)
         summary["standing_success_fraction"] = float(success[ok].mean()) if ok.any() else 0.0
     states = RolloutStates(qpos_all, ball_all) if record_states else None
-    return EvalResult(summary, peaks, final_mode, unstable_all, contact, torque, wall, states)
+    return EvalResult(summary, peaks, final_mode, unstable_all, contact, torque, peak_body, wall, states)
+
+
+def peak_body_name(index: int) -> str:
+    return SENSED_BODIES[index] if index >= 0 else "none"
+
+
+def peak_body_fractions(peak_body: np.ndarray) -> dict[str, float]:
+    """Share of rollouts whose peak contact each body bore, largest first (``none``: feet only)."""
+    if not peak_body.size:
+        return {}
+    idx, counts = np.unique(peak_body, return_counts=True)
+    order = np.argsort(-counts, kind="stable")
+    return {peak_body_name(int(idx[i])): float(counts[i] / peak_body.size) for i in order}
 
 
 def _summarize(controller, scenario, rollouts, seed, peaks, final_mode, unstable, wall) -> dict:
@@ -211,10 +231,11 @@ def write_results(result: EvalResult, out_dir: Path) -> None:
     out_dir.mkdir(parents=True, exist_ok=True)
     with open(out_dir / "rollouts.csv", "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["rollout", *METRIC_KEYS, "final_mode", "unstable"])
+        w.writerow(["rollout", *METRIC_KEYS, "peak_contact_body", "final_mode", "unstable"])
         for i in range(len(result.final_mode)):
             vals = ["" if np.isnan(result.peaks[k][i]) else f"{result.peaks[k][i]:.4f}" for k in METRIC_KEYS]
-            w.writerow([i, *vals, MODE_NAMES[Mode(result.final_mode[i])], int(result.unstable[i])])
+            body = peak_body_name(int(result.peak_contact_body[i]))
+            w.writerow([i, *vals, body, MODE_NAMES[Mode(result.final_mode[i])], int(result.unstable[i])])
     (out_dir / "summary.json").write_text(json.dumps(result.summary, indent=2) + "\n")
     np.savez_compressed(
         out_dir / "series.npz",
