@@ -144,7 +144,7 @@ def run_rollouts(
             if record_states:
                 qpos_all[sl, 0], ball_all[sl, 0] = env.sim.qpos[:k, :19], ~env.ball_gone[:k]
             for step in range(steps):
-                if step == env.disturbance_step:
+                if sc.disturbance != "none" and step == env.disturbance_step:
                     standing_at_disturbance[sl] = (env.modes() == Mode.STANDING)[:k]
                 cmd = ctrl.act(obs)
                 # The paper reports peaks "when falling": a controller that knows when the fall is

@@ -132,13 +132,12 @@ class FallEnv:
             ids = ids[self.rng.random(len(ids)) < sc.disturbance_probability]
             if not ids.size:
                 return
-        if sc.disturbance == "ball":
-            speed = self.rng.uniform(*sc.ball_speed_m_s, size=len(ids))
-            pos, vel = ball_launch(self.kin, s.qpos[ids], speed, horizontal_dirs(self.rng, len(ids)))
-            s.launch_ball(ids, pos, vel)
-            self.ball_gone[ids] = False
-            self.ball_touched[ids] = False
-            self.ball_launch_step[ids] = self.step_count[ids]
+        speed = self.rng.uniform(*sc.ball_speed_m_s, size=len(ids))
+        pos, vel = ball_launch(self.kin, s.qpos[ids], speed, horizontal_dirs(self.rng, len(ids)))
+        s.launch_ball(ids, pos, vel)
+        self.ball_gone[ids] = False
+        self.ball_touched[ids] = False
+        self.ball_launch_step[ids] = self.step_count[ids]
 
     def _update_ball(self, rec: StepRecord) -> None:
         """Hand over at first contact; take the ball away once it has left the robot (or missed)."""

@@ -290,11 +290,11 @@ def _transition_mix(kin, rng, k, ball: bool) -> InitialStates:
 
 
 def _standing_pushed(kin, rng, k) -> InitialStates:
-    """On the hind feet, lowest point 0-0.4 m up, moving at 0.5-1.5 m/s in a random horizontal
-    direction: the robot as it leaves the stage's edge."""
+    """On the hind feet, lowest point 0-0.4 m up, moving at the stage's push speed (0.5-1.5 m/s) in a
+    random horizontal direction: the robot as it leaves the stage's edge."""
     st = sample_near_standing(kin, rng, k)
     st.qpos[:, 2] += rng.uniform(0.0, STAGE_HEIGHT_M, size=k)
-    st.qvel[:, 0:3] = horizontal_dirs(rng, k) * rng.uniform(0.5, 1.5, size=(k, 1))
+    st.qvel[:, 0:3] = horizontal_dirs(rng, k) * rng.uniform(*STAGE_PUSH_M_S, size=(k, 1))
     return st
 
 
