@@ -51,6 +51,9 @@ def ctx(**kw):
         ang_vel_b=np.zeros((n, 3)),
         foot_contact=np.ones((n, 4), dtype=bool),
         physics_dt_s=DT,
+        foot_height_m=np.full((n, 4), 0.02),
+        step_acc_z=np.zeros((n, B)),
+        prev_step_acc_z=np.zeros((n, B)),
     )
     base.update(kw)
     return RewardContext(**base)

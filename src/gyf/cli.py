@@ -292,7 +292,7 @@ def run_bench(cmd: BenchCmd) -> None:
     print(f"throughput ratio env/raw: {r.ratio:.2f}")
 
 
-TRAIN_TASKS = ("transition", "standing", "recovery")
+TRAIN_TASKS = ("transition", "transition_code", "standing", "recovery")
 
 
 def run_train(cfg) -> None:

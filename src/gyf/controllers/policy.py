@@ -16,6 +16,7 @@ from torch import nn
 
 from gyf.controllers.base import PDCommand
 from gyf.errors import PolicyLoadError
+from gyf.tasks.actions import joint_target_map
 from gyf.tasks.observations import OBS_HISTORY_DIM
 
 NUM_ACTIONS = 12
@@ -99,14 +100,21 @@ def load_actor(path: Path) -> tuple[ActorNet, dict]:
     return net, data
 
 
-class PolicyController:
-    """A trained actor driving PD targets; deterministic (the Gaussian's mean)."""
+def policy_action_space(info: dict) -> str:
+    """The action space a policy was trained in (``tasks/actions.py``); older files are ``half_range``."""
+    return info.get("train_cfg", {}).get("task", {}).get("action_space", "half_range")
 
-    def __init__(self, name: str, num_envs: int, path: Path, to_joint_targets):
+
+class PolicyController:
+    """A trained actor driving PD targets; deterministic (the Gaussian's mean).
+
+    Its actions become joint targets in the action space the file records."""
+
+    def __init__(self, name: str, num_envs: int, path: Path):
         self.name = name
         self.n = num_envs
         self.net, self.info = load_actor(path)
-        self.to_joint_targets = to_joint_targets
+        self.to_joint_targets = joint_target_map(policy_action_space(self.info))
         self._ones = np.ones(num_envs)
 
     def reset(self, ids: np.ndarray) -> None:

@@ -12,7 +12,6 @@ from gyf.controllers.guardian import Guardian
 from gyf.controllers.policy import PolicyController, shipped_policy_path
 from gyf.planner.model import load_planner
 from gyf.tasks.modes import Mode
-from gyf.tasks.actions import action_to_joint_targets
 
 BUILTIN: dict[str, Callable[[int], Controller]] = {
     "damping": DampingController,
@@ -20,15 +19,10 @@ BUILTIN: dict[str, Callable[[int], Controller]] = {
     "hold-regular": lambda n: HoldController(n, Mode.REGULAR),
     "hold-reversed": lambda n: HoldController(n, Mode.REVERSED),
 }
-# Learned controllers: name -> how their normalized actions become joint targets.
-# ``transition_noball`` is the ablation's transition controller ("GYF w/o transition"), trained
-# like ``transition`` on ``--task.scenario train_noball``.
-LEARNED = {
-    "transition": action_to_joint_targets,
-    "standing": action_to_joint_targets,
-    "recovery": action_to_joint_targets,
-    "transition_noball": action_to_joint_targets,
-}
+# Learned controllers (each policy file records its action space). ``transition_noball`` is the
+# ablation's transition controller ("GYF w/o transition"), trained like ``transition`` on
+# ``--task.scenario train_noball``.
+LEARNED = ("transition", "standing", "recovery", "transition_noball")
 
 
 @dataclass(frozen=True)
@@ -77,7 +71,7 @@ def make_controller(
             raise ValueError(f"controller {name!r} takes no checkpoint")
         return BUILTIN[name](num_envs)
     if name in LEARNED:
-        return PolicyController(name, num_envs, checkpoint or files.get(name) or shipped_policy_path(name), LEARNED[name])
+        return PolicyController(name, num_envs, checkpoint or files.get(name) or shipped_policy_path(name))
     if name in GUARDIANS:
         spec = GUARDIANS[name]
         planner, _ = load_planner(checkpoint or files.get("planner") or shipped_policy_path("planner"))

@@ -88,6 +88,12 @@ JOINT_LOWER_RAD = np.array([HIP_RANGE_RAD[0], THIGH_RANGE_RAD[0], CALF_RANGE_RAD
 JOINT_UPPER_RAD = np.array([HIP_RANGE_RAD[1], THIGH_RANGE_RAD[1], CALF_RANGE_RAD[1]] * 4)
 TORQUE_LIMITS_NM = np.array(TORQUE_LIMIT_NM * 4)
 SPEED_LIMITS_RAD_S = np.array(SPEED_LIMIT_RAD_S * 4)
+# PD targets may lie this far outside the joint range (the official code does not clip them;
+# sheet 2.6-2.7). Past about (tau_max + Kd |q_dot|) / Kp ~ 2 rad beyond the joint the torque is
+# saturated anyway, so the bound only keeps a runaway command finite.
+TARGET_MARGIN_RAD = np.pi
+TARGET_LOWER_RAD = JOINT_LOWER_RAD - TARGET_MARGIN_RAD
+TARGET_UPPER_RAD = JOINT_UPPER_RAD + TARGET_MARGIN_RAD
 
 
 def leg_sign(leg: str) -> tuple[float, float]:

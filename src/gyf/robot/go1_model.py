@@ -28,6 +28,7 @@ STAGE_HEIGHT_M = 0.4
 STAGE_HALF_SIZE_M = 2.0  # the stage is a 4 m x 4 m block whose edge lies on x = 0
 BALL_MASS_KG = 10.0
 BALL_RADIUS_M = 0.10
+CODE_BALL_RADIUS_M = 0.17  # [CODE] the official code's ball (sheet 1.7)
 # Where an unused ball waits: far above and away, gravity-compensated, never in contact.
 BALL_PARK_POS = (30.0, 30.0, 10.0)
 PHYSICS_DT_S = 0.005
@@ -43,6 +44,7 @@ class SceneCfg:
 
     stage: bool = False
     ball: bool = False
+    ball_radius_m: float = BALL_RADIUS_M
 
 
 def _vec(v) -> str:
@@ -94,9 +96,8 @@ def _leg_xml(leg: str) -> str:
 
 def _actuators_xml() -> str:
     lines = []
-    for name, lo, hi, tau in zip(
-        c.JOINT_NAMES, c.JOINT_LOWER_RAD, c.JOINT_UPPER_RAD, c.TORQUE_LIMITS_NM
-    ):
+    # The control range is the PD target range, wider than the joint's (c.TARGET_MARGIN_RAD).
+    for name, lo, hi, tau in zip(c.JOINT_NAMES, c.TARGET_LOWER_RAD, c.TARGET_UPPER_RAD, c.TORQUE_LIMITS_NM):
         lines.append(
             f'    <position name="{name[:-6]}" joint="{name}" kp="{c.KP_DEFAULT}" kv="{c.KD_DEFAULT}"'
             f' ctrlrange="{lo:.4g} {hi:.4g}" forcerange="{-tau} {tau}"/>'
@@ -135,7 +136,7 @@ def go1_xml(scene: SceneCfg = SceneCfg()) -> str:
     if scene.ball:
         ball = f"""    <body name="ball" pos="{_vec(BALL_PARK_POS)}" gravcomp="1">
       <freejoint name="ball_free"/>
-      <geom name="ball" type="sphere" size="{BALL_RADIUS_M}" mass="{BALL_MASS_KG}" material="ball" solmix="0"
+      <geom name="ball" type="sphere" size="{scene.ball_radius_m:g}" mass="{BALL_MASS_KG}" material="ball" solmix="0"
             contype="{BALL_BIT}" conaffinity="{WORLD_BIT | TRUNK_BIT | LEGS_BIT}"/>
     </body>"""
     legs = "".join(_leg_xml(leg) for leg in c.LEG_NAMES)

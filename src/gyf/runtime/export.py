@@ -17,22 +17,32 @@ import numpy as np
 import torch
 from torch import nn
 
-from gyf.controllers.policy import load_actor
+from gyf.controllers.policy import load_actor, policy_action_space
 from gyf.tasks.observations import OBS_HISTORY_DIM
 from gyf.robot import go1_constants as c
-from gyf.tasks.actions import ACTION_DEFAULT_RAD, ACTION_SCALE_RAD
+from gyf.tasks.actions import ACTION_DEFAULT_RAD, ACTION_SCALE_RAD, Q_AVG_RAD
 
 
 class JointTargetPolicy(nn.Module):
-    """ActorNet followed by q* = clip(q_reg + scale * u, joint range)."""
+    """ActorNet followed by its action space's map, q* = clip(default + scale * u, lower, upper).
 
-    def __init__(self, actor: nn.Module):
+    ``half_range``: default q_reg, scale half the joint range, clipped to the joint range;
+    ``offset``: default q_avg, scale 1, clipped to the wider PD target range (tasks/actions.py).
+    """
+
+    def __init__(self, actor: nn.Module, action_space: str = "half_range"):
         super().__init__()
         self.actor = actor
-        self.register_buffer("default", torch.tensor(ACTION_DEFAULT_RAD, dtype=torch.float32))
-        self.register_buffer("scale", torch.tensor(ACTION_SCALE_RAD, dtype=torch.float32))
-        self.register_buffer("lower", torch.tensor(c.JOINT_LOWER_RAD, dtype=torch.float32))
-        self.register_buffer("upper", torch.tensor(c.JOINT_UPPER_RAD, dtype=torch.float32))
+        if action_space == "half_range":
+            default, scale, lower, upper = ACTION_DEFAULT_RAD, ACTION_SCALE_RAD, c.JOINT_LOWER_RAD, c.JOINT_UPPER_RAD
+        elif action_space == "offset":
+            default, scale, lower, upper = Q_AVG_RAD, np.ones(12), c.TARGET_LOWER_RAD, c.TARGET_UPPER_RAD
+        else:
+            raise ValueError(f"unknown action space {action_space!r}")
+        self.register_buffer("default", torch.tensor(default, dtype=torch.float32))
+        self.register_buffer("scale", torch.tensor(scale, dtype=torch.float32))
+        self.register_buffer("lower", torch.tensor(lower, dtype=torch.float32))
+        self.register_buffer("upper", torch.tensor(upper, dtype=torch.float32))
 
     def forward(self, obs_history: torch.Tensor) -> torch.Tensor:
         q = self.default + self.scale * self.actor(obs_history)
@@ -49,8 +59,8 @@ class ExportReport:
 def export_onnx(policy_path: Path, out: Path, samples: int = 256, seed: int = 0) -> ExportReport:
     import onnxruntime as ort
 
-    actor, _ = load_actor(policy_path)
-    model = JointTargetPolicy(actor).eval()
+    actor, info = load_actor(policy_path)
+    model = JointTargetPolicy(actor, policy_action_space(info)).eval()
     dummy = torch.zeros(1, OBS_HISTORY_DIM)
     out.parent.mkdir(parents=True, exist_ok=True)
     # torch.export's exporter warns about its own internals (pytree API, torchvision ops).

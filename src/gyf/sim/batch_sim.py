@@ -103,6 +103,7 @@ class BatchSim:
         self.nbody = m.nbody
         self.qpos = self.batch.bind("qpos")  # (n, nq) live state view
         self.qvel = self.batch.bind("qvel")  # (n, nv)
+        self.xpos = self.batch.bind("xpos")  # (n, nbody, 3) body positions at the last substep's kinematics
         self.warmstart = self.batch.bind("qacc_warmstart")
         self.ctrl = self.batch.bind("ctrl")
         self._gain = self.batch.expand("actuator_gainprm")  # (n, 12, 10)
@@ -199,11 +200,11 @@ class BatchSim:
     def step(self, action: np.ndarray, kp_scale: np.ndarray | None = None) -> StepRecord:
         """Advance every simulation by one control step.
 
-        action: (n, 12) joint targets (rad), clipped to the joint ranges.
+        action: (n, 12) joint targets (rad), clipped to the PD target range (c.TARGET_*).
         kp_scale: (n,) multiplier of each simulation's Kp this step (0 = damping).
         """
         self._actions = np.roll(self._actions, 1, axis=0)
-        self._actions[0] = np.clip(action, c.JOINT_LOWER_RAD, c.JOINT_UPPER_RAD)
+        self._actions[0] = np.clip(action, c.TARGET_LOWER_RAD, c.TARGET_UPPER_RAD)
         # Gains are model parameters, fixed within one batch call: a Kp switch (e.g. to damping)
         # takes the delay of the step's first substep, rounded to whole control steps.
         self._kp_scales = np.roll(self._kp_scales, 1, axis=0)

@@ -24,7 +24,7 @@ from gyf.tasks.observations import (
     observation,
     projected_gravity,
 )
-from gyf.tasks.scenarios import Kinematics, Scenario, ball_launch, horizontal_dirs
+from gyf.tasks.scenarios import Kinematics, Scenario, ball_launch, code_ball_launch, horizontal_dirs
 
 # A ball that has not touched the robot by then has missed it and is taken away.
 BALL_TIMEOUT_S = 1.0
@@ -73,6 +73,7 @@ class FallEnv:
         self.foot_contact = np.zeros((self.n, 4), dtype=bool)
         self.initial_q_target = np.zeros((self.n, 12))
         self.ball_launch_step = np.zeros(self.n, dtype=np.int64)
+        self.strike = np.ones(self.n, dtype=bool)  # the disturbance reaches this env's start
         self.unstable_resets = 0
         self.disturbance_step = int(round(scenario.working_s / CONTROL_DT_S))
 
@@ -87,6 +88,7 @@ class FallEnv:
         apply_randomization(self.sim, ids, self.cfg.randomization, self.rng)
         self.sim.set_state(ids, st.qpos, st.qvel, st.q_target)
         self.initial_q_target[ids] = st.q_target
+        self.strike[ids] = True if st.strike is None else st.strike
         self.step_count[ids] = 0
         self.active[ids] = self.scenario.handover == "start"
         self.ball_touched[ids] = False
@@ -128,12 +130,18 @@ class FallEnv:
     def _disturb(self, ids: np.ndarray) -> None:
         """The scenario's disturbance after the working phase: a ball strike."""
         sc, s = self.scenario, self.sim
+        ids = ids[self.strike[ids]]
+        if not ids.size:
+            return
         if sc.disturbance_probability < 1.0:  # drawn only then: scenarios that always strike keep their random stream
             ids = ids[self.rng.random(len(ids)) < sc.disturbance_probability]
             if not ids.size:
                 return
-        speed = self.rng.uniform(*sc.ball_speed_m_s, size=len(ids))
-        pos, vel = ball_launch(self.kin, s.qpos[ids], speed, horizontal_dirs(self.rng, len(ids)))
+        if sc.ball_aim == "code":
+            pos, vel = code_ball_launch(self.rng, s.qpos[ids, 0:3])
+        else:
+            speed = self.rng.uniform(*sc.ball_speed_m_s, size=len(ids))
+            pos, vel = ball_launch(self.kin, s.qpos[ids], speed, horizontal_dirs(self.rng, len(ids)))
         s.launch_ball(ids, pos, vel)
         self.ball_gone[ids] = False
         self.ball_touched[ids] = False

@@ -70,6 +70,24 @@ STANDING = NominalState(
 )
 NOMINAL = {Mode.REGULAR: REGULAR, Mode.REVERSED: REVERSED, Mode.STANDING: STANDING}
 
+# [CODE] The official code's nominal poses (sheet 2.4) and its one height target, 0.267 m for
+# both flat modes (sheet 3): the targets of the official transition recipe (tasks/transition_code.py).
+# The hips are at 0 and the reversed front legs differ from the rear ones, unlike ours above.
+CODE_HEIGHT_M = 0.267
+CODE_FRONT = NominalState(
+    q=_legs((0.0, 0.9, -1.8), (0.0, 0.9, -1.8), (0.0, 0.9, -1.8), (0.0, 0.9, -1.8)),
+    height_m=CODE_HEIGHT_M,
+    gravity_b=np.array([0.0, 0.0, -1.0]),
+    quat_wxyz=np.array([1.0, 0.0, 0.0, 0.0]),
+)
+CODE_BACK = NominalState(
+    q=_legs((0.0, 3.7, -1.5), (0.0, 3.7, -1.5), (0.0, 4.0416, -1.8), (0.0, 4.0416, -1.8)),
+    height_m=CODE_HEIGHT_M,
+    gravity_b=np.array([0.0, 0.0, 1.0]),
+    quat_wxyz=np.array([0.0, 0.0, -1.0, 0.0]),  # 180 deg about y, as the code's (x, y, z, w) = (0, -1, 0, 0)
+)
+CODE_Q_AVG = _legs((0.0, 2.4708, -1.8), (0.0, 2.4708, -1.8), (0.0, 2.4708, -1.8), (0.0, 2.4708, -1.8))
+
 
 @dataclass(frozen=True)
 class ModeThresholds:

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gyf.evaluation.metrics import jerk_magnitude, kinematic_acc
+from gyf.robot import go1_constants as c
 from gyf.sim.arrays import vec_norm
 
 
@@ -31,6 +32,10 @@ class RewardContext:
     mode (n,): the classifier's stable mode after the step (values of ``Mode``).
     goal_modes: the stable modes that count as the task's success.
     ang_vel_b (n, 3): trunk angular velocity (body frame); foot_contact (n, 4) bool, FR FL RR RL.
+    foot_height_m (n, 4): world z of the foot centres.
+    step_acc_z (n, B), prev_step_acc_z (n, B): each sensed body's vertical kinematic acceleration
+    over this control step and the last (the 20 ms velocity difference: the substeps' mean);
+    a fresh episode's previous step is its first, so that it has no yank.
     """
 
     q: np.ndarray
@@ -53,6 +58,9 @@ class RewardContext:
     ang_vel_b: np.ndarray
     foot_contact: np.ndarray
     physics_dt_s: float
+    foot_height_m: np.ndarray
+    step_acc_z: np.ndarray
+    prev_step_acc_z: np.ndarray
 
     def net_force_z(self) -> np.ndarray:
         """Vertical net force m a_z of each sensed body at each substep, (n, S, B)."""
@@ -167,6 +175,62 @@ def balance_hind_feet_air(ctx: RewardContext) -> np.ndarray:
     return 2.0 - ctx.foot_contact[:, 2:].sum(axis=-1).astype(float)
 
 
+# --- the official code's transition reward (sheet 3): bounded kernels, squared impacts -------
+
+CODE_FLAT_GZ = 0.6  # |g_z| above this: a flat mode's target applies (the code's dead band)
+CODE_POSE_SCALE_RAD2 = 20.0
+CODE_FOOT_HEIGHT_SCALE = 10.0  # 1/m²
+CODE_SOFT_LIMIT_FRACTION = 0.975
+
+
+def _flat(ctx: RewardContext) -> np.ndarray:
+    return (np.abs(ctx.gravity_b[:, 2]) > CODE_FLAT_GZ).astype(float)
+
+
+def code_orientation(ctx: RewardContext) -> np.ndarray:
+    """g_z² in [0, 1]: 1 with the belly or the back facing the ground."""
+    return ctx.gravity_b[:, 2] ** 2
+
+
+def code_height(ctx: RewardContext) -> np.ndarray:
+    """1 - clip(((h_m - h) / h_m)², 0, 1) where |g_z| > 0.6, else 0."""
+    rel = (ctx.target_height_m - ctx.height_m) / ctx.target_height_m
+    return _flat(ctx) * (1.0 - np.clip(rel**2, 0.0, 1.0))
+
+
+def code_joint_pose(ctx: RewardContext) -> np.ndarray:
+    """1 - clip(||q - q_m||² / 20, 0, 1) where |g_z| > 0.6 (q_m the mode the trunk faces), else 0."""
+    d2 = ((ctx.q - ctx.target_q) ** 2).sum(axis=-1)
+    return _flat(ctx) * (1.0 - np.clip(d2 / CODE_POSE_SCALE_RAD2, 0.0, 1.0))
+
+
+def code_foot_height(ctx: RewardContext) -> np.ndarray:
+    """exp(-10 sum_f z_f²) where |g_z| > 0.6, else 0: feet, not links, on the ground."""
+    return _flat(ctx) * np.exp(-CODE_FOOT_HEIGHT_SCALE * (ctx.foot_height_m**2).sum(axis=-1))
+
+
+def code_collision(ctx: RewardContext) -> np.ndarray:
+    """sum_b F_z,b² over the non-foot bodies at the step's last substep, every contact counted (N²)."""
+    return (ctx.contact_w[:, -1, ctx.non_foot_body_ids, 2] ** 2).sum(axis=-1)
+
+
+def code_net_force(ctx: RewardContext) -> np.ndarray:
+    """sum_b (m_b a_z,b)² over the sensed bodies, a over the 20 ms step (N²)."""
+    return ((ctx.body_mass_kg * ctx.step_acc_z) ** 2).sum(axis=-1)
+
+
+def code_yank(ctx: RewardContext) -> np.ndarray:
+    """sum_b (m_b (a_z,b - a_z,b,prev))², the code's yank (j dt m)² over one 20 ms step (N²)."""
+    return ((ctx.body_mass_kg * (ctx.step_acc_z - ctx.prev_step_acc_z)) ** 2).sum(axis=-1)
+
+
+def code_joint_limits(ctx: RewardContext) -> np.ndarray:
+    """sum_j of how far q_j lies beyond 97.5 % of its range about the midpoint (rad)."""
+    mid = (c.JOINT_LOWER_RAD + c.JOINT_UPPER_RAD) / 2
+    half = CODE_SOFT_LIMIT_FRACTION * (c.JOINT_UPPER_RAD - c.JOINT_LOWER_RAD) / 2
+    return (np.maximum(0.0, mid - half - ctx.q) + np.maximum(0.0, ctx.q - mid - half)).sum(axis=-1)
+
+
 TERMS = {
     f.__name__: f
     for f in (
@@ -187,5 +251,13 @@ TERMS = {
         balance_angular_velocity,
         balance_front_feet_contact,
         balance_hind_feet_air,
+        code_orientation,
+        code_height,
+        code_joint_pose,
+        code_foot_height,
+        code_collision,
+        code_net_force,
+        code_yank,
+        code_joint_limits,
     )
 }

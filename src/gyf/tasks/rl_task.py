@@ -20,7 +20,7 @@ from gyf.robot.go1_model import PHYSICS_DT_S
 from gyf.sim.arrays import vec_norm
 from gyf.sim.batch_sim import CONTROL_DT_S, Jacobian
 from gyf.sim.randomization import RandomizationCfg
-from gyf.tasks.actions import NUM_ACTIONS, action_to_joint_targets
+from gyf.tasks.actions import NUM_ACTIONS, ActionSpace, joint_target_map
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.modes import MODE_NAMES, Mode, NominalState
 from gyf.tasks.observations import OBS_HISTORY_DIM, NoiseCfg, projected_gravity
@@ -47,6 +47,8 @@ class TaskCfg:
     impratio: float = 10.0
     """Training's contact impedance ratio (evaluation: 100). The solver converges in fewer
     iterations; policies trained with it are evaluated, and shipped, at 100 (docs/training.md)."""
+    action_space: ActionSpace = "half_range"
+    """How actions become joint targets (tasks/actions.py); recorded in every policy file."""
 
 
 @dataclass
@@ -95,7 +97,9 @@ class RLTask:
         self._nominal_q = np.stack([t.q for t in self.targets])
         self._nominal_h = np.array([t.height_m for t in self.targets])
         self._nominal_g = np.stack([t.gravity_b for t in self.targets])
+        self._to_joint_targets = joint_target_map(cfg.action_space)
         self._prev_net_force_z = np.zeros((self.n, len(sim.sensed_body_ids)))
+        self._prev_step_acc_z = np.zeros((self.n, len(sim.sensed_body_ids)))
         self._fresh = np.ones(self.n, dtype=bool)
         self._peak_contact = np.zeros(self.n)
         self._peak_jerk = np.zeros(self.n)
@@ -150,10 +154,10 @@ class RLTask:
 
     # --- stepping --------------------------------------------------------------------
     def step(self, u: np.ndarray) -> TaskStep:
-        """u: (n, 12) normalized actions (see ``tasks/actions.py``)."""
+        """u: (n, 12) actions in the task's action space (see ``tasks/actions.py``)."""
         env, sim = self.env, self.env.sim
         last_action = sim.last_action.copy()
-        out = env.step(PDCommand(action_to_joint_targets(u), self._ones))
+        out = env.step(PDCommand(self._to_joint_targets(u), self._ones))
         rec = out.record
 
         target = self.target_index()
@@ -166,6 +170,8 @@ class RLTask:
         # episode's own first substep, so that it has no jerk (rewards and logged peaks alike).
         base_acc = kinematic_acc(rec.base_acc_w)
         prev_base_acc = np.where(self._fresh[:, None], base_acc[:, 0], self._prev_acc)
+        step_acc_z = kinematic_acc(acc)[..., 2].mean(axis=1)  # (n, B): the 20 ms velocity difference
+        prev_step_acc_z = np.where(self._fresh[:, None], step_acc_z, self._prev_step_acc_z)
         ctx = RewardContext(
             q=sim.qpos[:, 7:19],
             height_m=sim.qpos[:, 2],
@@ -187,6 +193,9 @@ class RLTask:
             ang_vel_b=sim.qvel[:, 3:6],
             foot_contact=env.foot_contact,
             physics_dt_s=PHYSICS_DT_S,
+            foot_height_m=sim.xpos[:, sim.foot_body_ids, 2],
+            step_acc_z=step_acc_z,
+            prev_step_acc_z=prev_step_acc_z,
         )
         stable = ~out.unstable  # a diverged step's records are not physics: kept out of rewards and logs
         reward = np.zeros(self.n)
@@ -200,6 +209,7 @@ class RLTask:
                 log[f"Reward/{name}"] = float((w * value * CONTROL_DT_S)[stable].mean())
                 log[f"Term/{name}"] = float(value[stable].mean())
         self._prev_net_force_z = net_z[:, -1]
+        self._prev_step_acc_z = step_acc_z
         self._last_contact_z = np.where(stable, np.abs(rec.contact_w[:, -1, sim.non_foot_body_ids, 2]).sum(axis=-1), 0.0)
         self._last_foot_z = np.where(stable[:, None], rec.contact_w[:, -1, sim.foot_body_ids, 2], 0.0)
         self._track_safety(rec, stable, base_acc, prev_base_acc)

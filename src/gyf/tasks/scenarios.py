@@ -16,8 +16,8 @@ import mujoco
 import numpy as np
 
 from gyf.robot import go1_constants as c
-from gyf.robot.go1_model import STAGE_HEIGHT_M, SceneCfg, build_model
-from gyf.tasks.modes import REGULAR, REVERSED, STANDING, NominalState
+from gyf.robot.go1_model import CODE_BALL_RADIUS_M, STAGE_HEIGHT_M, SceneCfg, build_model
+from gyf.tasks.modes import CODE_BACK, CODE_FRONT, CODE_Q_AVG, REGULAR, REVERSED, STANDING, NominalState
 
 BALL_START_DISTANCE_M = 0.40  # horizontal distance of the ball centre from the robot's CoM at launch
 DROP_CLEARANCE_M = 0.10  # [PAPER] lowest point 0.1 m above the ground
@@ -36,11 +36,13 @@ PLANNER_BALL_PROBABILITY = 0.8
 
 @dataclass
 class InitialStates:
-    """qpos (k, nq), qvel (k, nv), q_target (k, 12)."""
+    """qpos (k, nq), qvel (k, nv), q_target (k, 12); strike (k,) bool: the scenario's ball
+    strike reaches this start (None: every start)."""
 
     qpos: np.ndarray
     qvel: np.ndarray
     q_target: np.ndarray
+    strike: np.ndarray | None = None
 
 
 def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -211,6 +213,70 @@ def sample_drop(kin: Kinematics, rng: np.random.Generator, k: int) -> InitialSta
     return st
 
 
+# --- the official code's falls (sheet 4.2-4.3) -------------------------------------------
+
+CODE_FALL_TILT_RAD = 1.2  # roll U(-1.2, 1.2), pitch -pi/2 + U(-1.2, 1.2), yaw 0
+CODE_CROUCH_HEIGHT_M = 0.268
+CODE_MIN_CLEARANCE_M = 0.01  # the code's base heights can put a geom into the floor: lift those
+
+
+def code_fall_quat(rng: np.random.Generator, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """The code's init-fall orientations (Euler XYZ, R = Ry(pitch) Rx(roll)): near upright on the
+    hind legs, nose up. Returns (quat (k, 4) wxyz, pitch offset (k,) rad)."""
+    roll = rng.uniform(-CODE_FALL_TILT_RAD, CODE_FALL_TILT_RAD, size=k)
+    offset = rng.uniform(-CODE_FALL_TILT_RAD, CODE_FALL_TILT_RAD, size=k)
+    qy = axis_angle_quat(np.array([0.0, 1.0, 0.0]), -np.pi / 2 + offset)
+    qx = axis_angle_quat(np.array([1.0, 0.0, 0.0]), roll)
+    return quat_mul(qy, qx), offset
+
+
+def _code_fall_joints(rng: np.random.Generator, k: int) -> np.ndarray:
+    """q_avg x U(0.5, 1.5) per joint (hips stay 0), within the joint range."""
+    return np.clip(CODE_Q_AVG * rng.uniform(0.5, 1.5, size=(k, 12)), c.JOINT_LOWER_RAD, c.JOINT_UPPER_RAD)
+
+
+def sample_drop_code(kin: Kinematics, rng: np.random.Generator, k: int) -> InitialStates:
+    """The official code's falls: near upright and nose up, joints q_avg x U(0.5, 1.5), at rest, lowest point 0.1 m up."""
+    quat, _ = code_fall_quat(rng, k)
+    st = _base_states(kin.model, k, np.zeros(12), quat)
+    st.qpos[:, 7:19] = st.q_target[:] = _code_fall_joints(rng, k)
+    _rest_on(kin, st, 0.0, DROP_CLEARANCE_M)
+    return st
+
+
+def _code_init_fall(kin: Kinematics, rng: np.random.Generator, k: int) -> InitialStates:
+    """The code's "init fall" training start: as ``drop_code`` but the base 0.6 cos(pitch offset) +
+    U(0, 0.15) m up (lifted where that puts a geom within 1 cm of the floor); no ball."""
+    quat, offset = code_fall_quat(rng, k)
+    st = _base_states(kin.model, k, np.zeros(12), quat)
+    st.qpos[:, 7:19] = st.q_target[:] = _code_fall_joints(rng, k)
+    st.qpos[:, 2] = 0.6 * np.cos(offset) + rng.uniform(0.0, 0.15, size=k)
+    for i in range(k):
+        st.qpos[i, 2] += max(0.0, CODE_MIN_CLEARANCE_M - kin.lowest_point(st.qpos[i]))
+    st.strike = np.zeros(k, dtype=bool)
+    return st
+
+
+def _code_crouch(kin: Kinematics, rng: np.random.Generator, k: int) -> InitialStates:
+    """The code's "crouch strike" start: base 0.268 m up at rest, half regular (q_front x U(0.75, 1.25)),
+    half reversed (q_back); struck by the ball at 1 s."""
+    rev = rng.random(k) < 0.5
+    quat = np.where(rev[:, None], CODE_BACK.quat_wxyz, CODE_FRONT.quat_wxyz)
+    st = _base_states(kin.model, k, np.zeros(12), quat)
+    front = np.clip(CODE_FRONT.q * rng.uniform(0.75, 1.25, size=(k, 12)), c.JOINT_LOWER_RAD, c.JOINT_UPPER_RAD)
+    st.qpos[:, 7:19] = st.q_target[:] = np.where(rev[:, None], CODE_BACK.q, front)
+    st.qpos[:, 2] = CODE_CROUCH_HEIGHT_M
+    for i in range(k):  # the crouched legs reach below 0.268 m in a few draws
+        st.qpos[i, 2] += max(0.0, 0.001 - kin.lowest_point(st.qpos[i]))
+    st.strike = np.ones(k, dtype=bool)
+    return st
+
+
+def sample_train_code(kin, rng, k):
+    """The official code's transition starts: 1/2 falling near upright in the air, 1/2 crouched (regular or reversed) and struck at 1 s."""
+    return _mixture(kin, rng, k, [(0.5, lambda m: _code_init_fall(kin, rng, m)), (0.5, lambda m: _code_crouch(kin, rng, m))])
+
+
 # --- training distributions (paper, "Training setup") --------------------------------
 
 
@@ -267,11 +333,15 @@ def _mixture(kin, rng, k, parts: list[tuple[float, Callable[[int], InitialStates
     """k starts, each drawn from one of ``parts`` (probability, sampler of m starts)."""
     kind = rng.choice(len(parts), size=k, p=[p for p, _ in parts])
     out = _base_states(kin.model, k, REGULAR.q, np.tile(REGULAR.quat_wxyz, (k, 1)))
+    strike = np.ones(k, dtype=bool)
     for i, (_, draw) in enumerate(parts):
         mask = kind == i
         if mask.any():
             st = draw(int(mask.sum()))
             out.qpos[mask], out.qvel[mask], out.q_target[mask] = st.qpos, st.qvel, st.q_target
+            if st.strike is not None:
+                strike[mask] = st.strike
+    out.strike = None if strike.all() else strike
     return out
 
 
@@ -483,6 +553,10 @@ class Scenario:
     disturbance: Literal["none", "ball"] = "none"
     ball_speed_m_s: tuple[float, float] = (1.0, 5.0)
     disturbance_probability: float = 1.0
+    ball_aim: Literal["com", "code"] = "com"
+    """"com": at ``ball_speed_m_s`` from a random horizontal direction at the robot's CoM;
+    "code": the official code's launch, each horizontal component U(1, 5) m/s with random signs,
+    aimed to reach the trunk's position 0.2 s later (sheet 1.8)."""
 
     @property
     def description(self) -> str:
@@ -500,6 +574,11 @@ SCENARIOS: dict[str, Scenario] = {
             "ball3", sample_ball, _BALL, "ball_contact", working_s=WORKING_S, disturbance="ball", ball_speed_m_s=(3.0, 3.0)
         ),
         Scenario("drop", sample_drop, SceneCfg()),
+        Scenario("drop_code", sample_drop_code, SceneCfg()),
+        Scenario(
+            "train_code", sample_train_code, SceneCfg(ball=True, ball_radius_m=CODE_BALL_RADIUS_M),
+            working_s=WORKING_S, horizon_s=4.0, disturbance="ball", ball_aim="code",
+        ),
         Scenario("train_air", sample_train_air, _BALL),
         Scenario("train_regular", sample_train_regular, _BALL),
         Scenario("train_reversed", sample_train_reversed, _BALL),
@@ -520,6 +599,16 @@ SCENARIOS: dict[str, Scenario] = {
     )
 }
 EVAL_SCENARIOS = ("stage", "ball", "drop")
+CODE_BALL_FLIGHT_S = 0.2  # [CODE] the ball starts 0.2 s of flight from the trunk
+
+
+def code_ball_launch(rng: np.random.Generator, trunk_pos_w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The official code's launch at trunks at trunk_pos_w (k, 3): velocity (k, 3) with each horizontal
+    component U(1, 5) m/s of random sign and none vertical, from 0.2 s of flight away at trunk height."""
+    k = len(trunk_pos_w)
+    vel = np.zeros((k, 3))
+    vel[:, :2] = rng.uniform(1.0, 5.0, size=(k, 2)) * rng.choice([-1.0, 1.0], size=(k, 2))
+    return trunk_pos_w - CODE_BALL_FLIGHT_S * vel, vel
 
 
 def get_scenario(name: str) -> Scenario:

@@ -8,6 +8,7 @@ from pathlib import Path
 from gyf.tasks.recovery import RecoveryTaskCfg
 from gyf.tasks.standing import StandingTaskCfg
 from gyf.tasks.transition import TransitionTaskCfg
+from gyf.tasks.transition_code import CodeTransitionTaskCfg
 
 
 @dataclass(frozen=True)
@@ -81,7 +82,30 @@ class RecoveryTrainCfg(TrainCfg):
     log_dir: Path = Path("runs/train/recovery")
 
 
-TRAIN_CFGS: dict[str, type[TrainCfg]] = {"transition": TrainCfg, "standing": StandingTrainCfg, "recovery": RecoveryTrainCfg}
+# 200 M samples at 4096 envs x 24 steps (the official run: 3.7e8, sheet 7).
+CODE_RECIPE_ITERATIONS = 2035
+
+
+@dataclass(frozen=True)
+class CodeTransitionTrainCfg(TrainCfg):
+    """``gyf train transition_code``: the official code's transition recipe (tasks/transition_code.py).
+
+    Its PPO differs from ours where the code's does: gamma 0.99 and an initial action std of
+    1 rad (sheet 7). The loop keeps ours (2 epochs x 8 minibatches, bf16) for speed."""
+
+    task: CodeTransitionTaskCfg = field(default_factory=CodeTransitionTaskCfg)
+    ppo: PPOCfg = field(default_factory=lambda: PPOCfg(gamma=0.99))
+    policy: PolicyCfg = field(default_factory=lambda: PolicyCfg(init_std=1.0))
+    max_iterations: int = CODE_RECIPE_ITERATIONS
+    log_dir: Path = Path("runs/train/transition_code")
+
+
+TRAIN_CFGS: dict[str, type[TrainCfg]] = {
+    "transition": TrainCfg,
+    "transition_code": CodeTransitionTrainCfg,
+    "standing": StandingTrainCfg,
+    "recovery": RecoveryTrainCfg,
+}
 
 
 def rsl_rl_cfg(cfg: TrainCfg) -> dict:

@@ -29,6 +29,7 @@ from gyf.tasks.recovery import RecoveryTask, RecoveryTaskCfg
 from gyf.tasks.rl_task import RLTask
 from gyf.tasks.standing import StandingTask, StandingTaskCfg
 from gyf.tasks.transition import TransitionTask, TransitionTaskCfg
+from gyf.tasks.transition_code import CodeTransitionTask, CodeTransitionTaskCfg
 from gyf.training.config import TrainCfg, rsl_rl_cfg
 from gyf.training.vec_env import GyfVecEnv
 
@@ -47,6 +48,8 @@ def make_task(cfg: TrainCfg, seed: int) -> RLTask:
         return StandingTask(cfg.task, seed)
     if isinstance(cfg.task, RecoveryTaskCfg):
         return RecoveryTask(cfg.task, seed)
+    if isinstance(cfg.task, CodeTransitionTaskCfg):
+        return CodeTransitionTask(cfg.task, seed)
     if isinstance(cfg.task, TransitionTaskCfg):
         return TransitionTask(cfg.task, seed)
     raise TypeError(f"no task for config {type(cfg.task).__name__}")
