@@ -1,0 +1,58 @@
+"""``gyf deploy --robot sim|go1``: the runtime against the simulated Go1 process or the real one."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+from gyf.errors import UserError
+from gyf.runtime.manifest import load_manifest
+from gyf.runtime.protocol import UdpRobot
+from gyf.runtime.runtime import RunResult, RuntimeCfg, run
+
+SIM_START_TIMEOUT_S = 60.0  # importing MuJoCo and building the scene on a loaded machine
+
+
+@dataclass(frozen=True)
+class SimRun:
+    result: RunResult
+    summary: dict | None  # the simulated robot's metrics (None if it did not finish)
+    sim_returncode: int | None
+
+
+def deploy_sim(
+    guardian_dir: Path, scenario: str, rollouts: int, seed: int, log: Path | None, out: Path | None,
+    cfg: RuntimeCfg = RuntimeCfg(), randomize: bool = True, noise: bool = True, stop_state_after_s: float | None = None,
+) -> SimRun:
+    """Start ``python -m gyf.runtime.sim_robot`` and run the runtime against it until its last rollout (or a fault)."""
+    m = load_manifest(guardian_dir)
+    robot = UdpRobot(0, ("127.0.0.1", 0))
+    args = [sys.executable, "-u", "-m", "gyf.runtime.sim_robot", "--scenario", scenario, "--rollouts", str(rollouts),
+            "--seed", str(seed), "--runtime-port", str(robot.port)]
+    args += [] if randomize else ["--no-randomize"]
+    args += [] if noise else ["--no-noise"]
+    args += [] if stop_state_after_s is None else ["--stop-state-after-s", str(stop_state_after_s)]
+    args += [] if out is None else ["--out", str(out)]
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = proc.stdout.readline()  # "sim robot listening on 127.0.0.1:PORT"
+        if not line.startswith("sim robot listening on"):
+            proc.wait(timeout=SIM_START_TIMEOUT_S)
+            raise UserError(f"the simulated robot did not start: {(proc.stderr.read().strip().splitlines() or ['?'])[-1]}")
+        robot.robot_addr = ("127.0.0.1", int(line.rsplit(":", 1)[1]))
+        result = run(robot, m, cfg, log)
+        summary, code = None, None
+        if result.ok and result.fault == "none":
+            rest, _ = proc.communicate(timeout=10.0)
+            code = proc.returncode
+            last = rest.strip().splitlines()[-1:] if rest else []
+            summary = json.loads(last[0]) if last else None
+        return SimRun(result, summary, code)
+    finally:
+        if proc.poll() is None:
+            proc.terminate()
+            proc.wait(timeout=10.0)
+        robot.close()
