@@ -3,7 +3,15 @@
 import numpy as np
 import pytest
 
-from gyf.evaluation.metrics import MetricAccumulator, ground_contact_force, jerk_magnitude, kinematic_acc
+from gyf.evaluation.metrics import (
+    CODE_TRUNK_MASS_KG,
+    MetricAccumulator,
+    PaperProtocolPeaks,
+    ground_contact_force,
+    jerk_magnitude,
+    kinematic_acc,
+    paper_contact_force,
+)
 
 
 def test_kinematic_acc_removes_the_accelerometer_gravity():
@@ -62,3 +70,45 @@ def test_accumulator_names_the_body_that_bore_the_peak():
     r = acc.result()
     np.testing.assert_array_equal(r.peak_contact_body, [1, -1])
     np.testing.assert_allclose(r.peak_contact_force_n, [9.0, 0.0])
+
+
+def test_paper_protocol_differences_the_trunk_velocity_at_20_ms():
+    """v_z = 0, -0.2, -0.6, -0.6 m/s at 20 ms: a = -10, -20, 0 m/s², j (from the second step) = -500, +1000 m/s³."""
+    peaks = PaperProtocolPeaks(np.array([0.0]), 0.02)
+    for v in (-0.2, -0.6, -0.6):
+        peaks.update(np.array([v]), np.zeros(1), np.ones(1, dtype=bool))
+    r = peaks.result()
+    np.testing.assert_allclose(r["peak_base_acc_m_s2"], [20.0])
+    np.testing.assert_allclose(r["peak_base_jerk_m_s3"], [1000.0])
+    np.testing.assert_allclose(r["peak_base_net_force_n"], [CODE_TRUNK_MASS_KG * 20.0])
+
+
+def test_paper_protocol_counts_only_active_steps():
+    peaks = PaperProtocolPeaks(np.zeros(2), 0.02)
+    peaks.update(np.array([-1.0, -1.0]), np.array([300.0, 300.0]), np.array([True, False]))  # a = -50
+    peaks.update(np.array([-1.0, -1.0]), np.array([10.0, 10.0]), np.array([True, True]))  # a = 0, j = 2500
+    r = peaks.result()
+    np.testing.assert_allclose(r["peak_base_acc_m_s2"], [50.0, 0.0])
+    np.testing.assert_allclose(r["peak_base_jerk_m_s3"], [2500.0, 2500.0])
+    np.testing.assert_allclose(r["peak_contact_force_n"], [300.0, 10.0])
+
+
+def test_a_5_ms_spike_between_samples_is_missed_by_the_paper_protocol_and_caught_by_ours():
+    """A 900 N vertical blow on one non-foot body during the second of four substeps, nothing at the last."""
+    contact = np.zeros((1, 4, 5, 3))  # (n, S, nbody, 3)
+    contact[0, 1, 2] = [0.0, 0.0, 900.0]
+    contact[0, 3, 4] = [0.0, 0.0, 50.0]  # a foot: never counted
+    non_foot, bodies = np.array([1, 2, 3]), np.array([1, 2, 3])
+    np.testing.assert_allclose(paper_contact_force(contact, non_foot), [0.0])
+    acc = MetricAccumulator(num_envs=1, num_steps=1, substeps=4, dt_s=0.005, base_mass_kg=np.ones(1))
+    ground = contact[:, :, bodies]  # the same blow as a ground contact
+    acc.update(np.zeros((1, 4, 3)), ground_contact_force(ground), np.zeros((1, 4, 12)))
+    np.testing.assert_allclose(acc.result().peak_contact_force_n, [900.0])
+
+
+def test_paper_contact_force_is_vertical_and_sums_every_non_foot_body():
+    contact = np.zeros((1, 2, 4, 3))
+    contact[0, -1, 1] = [300.0, 0.0, -40.0]  # its horizontal part is not counted
+    contact[0, -1, 2] = [0.0, 0.0, 60.0]
+    contact[0, -1, 3] = [0.0, 0.0, 1000.0]  # not a non-foot body here
+    np.testing.assert_allclose(paper_contact_force(contact, np.array([1, 2])), [100.0])

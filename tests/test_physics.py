@@ -231,3 +231,28 @@ def test_a_kp_20_stance_holds_its_place_under_both_contact_models(impratio):
         settled = sim.qpos[0, :2].copy()
         hold(sim, nominal.q, 250)
         assert np.linalg.norm(sim.qpos[0, :2] - settled) < 0.02
+
+
+def test_targets_past_the_joint_range_reach_the_motors():
+    """A calf target 0.5 rad past its upper limit: Kp 20 pushes with 20 x (target - q), not 20 x (limit - q)."""
+    sim = BatchSim(SimCfg(num_envs=1, action_delay_s=0.0))
+    start(sim, 1.0, REGULAR)
+    sim.qpos[0, 9] = -1.5
+    sim.batch.forward()
+    target = REGULAR.q.copy()
+    target[2] = c.CALF_RANGE_RAD[1] + 0.5  # -0.388 rad
+    rec = sim.step(target[None])
+    np.testing.assert_allclose(rec.torque[0, 0, 2], 20.0 * (target[2] + 1.5), rtol=1e-6)  # 22.2, not 12.2 N·m
+    np.testing.assert_allclose(sim.last_action[0, 2], target[2])
+
+
+def test_code_damping_torque_is_minus_40_times_velocity():
+    sim = BatchSim(SimCfg(num_envs=1, action_delay_s=0.0))
+    qvel = np.zeros((1, sim.model.nv))
+    qvel[0, 6:18] = np.linspace(-0.5, 0.5, 12)  # |40 qdot| <= 20 N·m: under every limit
+    start(sim, 1.0, REGULAR, qvel)
+    rec = sim.step(np.zeros((1, 12)), kp_scale=np.zeros(1), kd_scale=np.full(1, 40.0 / c.KD_DEFAULT))
+    np.testing.assert_allclose(rec.torque[0, 0], -40.0 * qvel[0, 6:18], rtol=1e-9)
+    qdot = sim.qvel[0, 6:18].copy()
+    rec = sim.step(np.zeros((1, 12)), kp_scale=np.zeros(1))  # no kd_scale: back to Kd 0.5
+    np.testing.assert_allclose(rec.torque[0, 0], -0.5 * qdot, rtol=1e-6, atol=1e-9)

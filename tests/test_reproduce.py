@@ -18,6 +18,7 @@ from gyf.evaluation.reproduce import (
     align_from,
     ball_gone_substep,
     clearly_lower,
+    gap_closed,
     mean_std,
     mean_trajectory,
     phase_coordinates,
@@ -56,6 +57,13 @@ def _qpos(quat, thighs):
     q[7:19] = 0.3
     q[[8, 11, 14, 17]] = thighs
     return q
+
+
+def test_gap_closed_is_the_share_of_the_way_to_the_paper_reduction():
+    assert gap_closed(-15.0, -40.0, -65.0) == pytest.approx(50.0)
+    assert gap_closed(-15.0, -15.0, -65.0) == pytest.approx(0.0)
+    assert gap_closed(-15.0, -5.0, -65.0) == pytest.approx(-20.0)  # the gap widens
+    assert gap_closed(None, -5.0, -65.0) is None and gap_closed(-65.0, -5.0, -65.0) is None
 
 
 def test_phase_coordinates_and_their_average_over_stable_rollouts():
@@ -184,18 +192,25 @@ def test_reproduce_end_to_end_then_resumes_with_only_the_new_cell(tmp_path, dev_
     assert not (out / "ablation_ball3.png").exists()
 
     methods = [("gyf", "GYF"), ("standing", "Standing"), ("gyf-damping", "Damping"), ("damping", METHODS["damping"][0])]
-    for sc in ("stage", "ball", "drop"):
-        for c, label in methods:
-            # ours and the paper's, three times, then the final modes and the unstable count
-            assert re.search(rf"^\| {sc} \| {label} \| `{c}` \| {ROLLOUTS} \|( ({STAT}|-) \| {STAT} \|){{3}} .*% \| \d+ \|$", report, re.M), (sc, c)
+    kd40 = ("gyf-damping-kd40", re.escape(METHODS["gyf-damping-kd40"][0]))
+    for sc in ("stage", "ball", "drop", "drop_code"):
+        for c, label in (*methods, kd40):
+            # ours and the paper's, three times, then the final modes and the unstable count; once per protocol
+            row = rf"^\| {sc} \| {label} \| `{c}` \| {ROLLOUTS} \|( ({STAT}|-) \| {STAT} \|){{3}} .*% \| \d+ \|$"
+            assert len(re.findall(row, report, re.M)) == 2, (sc, c)
         for label in ("Standing", "Damping"):
             # "-": a zero baseline (the random test planner may choose recovery before the handover)
-            assert re.search(rf"^\| {sc} \| {label} \|( ({PCT}( \(n\.s\.\))?|-) \|){{6}}$", report, re.M), (sc, label)
+            red = rf"^\| {sc} \| {label} \|( ({PCT}( \(n\.s\.\))?|-) \|){{6}}$"
+            assert len(re.findall(red, report, re.M)) == 2, (sc, label)
+    assert "### Physics protocol" in report and "### Paper protocol" in report and "gap closed" in report
     for a in RELEASE_PITCHES_DEG:
         for c, label in methods:
             assert re.search(rf"^\| {a}° \| {label} \| `{c}` \| ({STAT}|-) \| [\d.]+ \| ({STAT}|-) \| [\d.]+ \|", report, re.M), (a, c)
     table_i = _rows(out / "table_i.csv")
-    assert len(table_i) == 12 and float(table_i[0]["paper_peak_contact_force_n_mean"]) == 927.53
+    assert len(table_i) == 2 * 4 * 5 and float(table_i[0]["paper_peak_contact_force_n_mean"]) == 927.53
+    assert {r["protocol"] for r in table_i} == {"physics", "paper"}
+    drop_code = [r for r in table_i if r["scenario"] == "drop_code" and r["controller"] == "gyf"]
+    assert float(drop_code[0]["paper_peak_contact_force_n_mean"]) == 32.96  # compared with the paper's drop row
     assert len(_rows(out / "table_ii.csv")) == 16
     assert len(_rows(out / "phase_plane.csv")) == 2 * len(PHASE_STARTS) * 151  # 3 s at 50 Hz, with the start
     assert re.search(r"\| GYF \| standing \| [+-]\d\.\d\d, \d\.\d\d \|", report)
@@ -207,6 +222,6 @@ def test_reproduce_end_to_end_then_resumes_with_only_the_new_cell(tmp_path, dev_
     r = _gyf(*common, *policies, "--policies.transition-noball", str(dev_policies["transition_noball"]))
     assert r.returncode == 0, r.stderr
     report = (out / "report.md").read_text()
-    assert "(1 cells run, 44 read from `cells/`)" in report and cell.stat().st_mtime_ns == stamp
+    assert "(1 cells run, 52 read from `cells/`)" in report and cell.stat().st_mtime_ns == stamp
     assert "Not run" not in report and (out / "ablation_ball3.png").stat().st_size > 100
     assert re.search(rf"^\| GYF w/o transition \| {ROLLOUTS} \| {STAT} \| \d+ \|$", report, re.M)

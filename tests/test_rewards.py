@@ -152,3 +152,35 @@ def test_standing_orientation_and_height_rewards():
     np.testing.assert_allclose(standing_orientation(ctx(gravity_b=g)), [0.25, 1.0, 0.0])
     h = ctx(height_m=np.array([0.28, 0.456, 0.6]), target_height_m=np.full(3, 0.456))
     np.testing.assert_allclose(standing_height(h), [np.exp(-1.76), 1.0, 1.0])  # capped at the target
+
+
+def test_code_kernels_reward_the_mode_the_trunk_faces_and_switch_off_in_the_dead_band():
+    from gyf.tasks.rewards import code_foot_height, code_height, code_joint_pose, code_orientation
+
+    at = ctx(height_m=np.array([0.267]), target_height_m=np.array([0.267]))
+    assert code_height(at)[0] == pytest.approx(1.0) and code_joint_pose(at)[0] == pytest.approx(1.0)
+    assert code_orientation(at)[0] == pytest.approx(1.0)
+    assert code_foot_height(at)[0] == pytest.approx(np.exp(-10 * 4 * 0.02**2))
+    half = ctx(height_m=np.array([0.1335]), target_height_m=np.array([0.267]))  # (1/2)^2 short
+    assert code_height(half)[0] == pytest.approx(0.75)
+    off = REGULAR.q + np.array([1.0] * 5 + [0.0] * 7)  # ||dq||^2 = 5 of the kernel's 20
+    assert code_joint_pose(ctx(q=off[None]))[0] == pytest.approx(0.75)
+    side = ctx(gravity_b=np.array([[0.0, -0.8, -0.6]]))  # |g_z| = 0.6: inside the dead band
+    assert code_height(side)[0] == 0.0 and code_joint_pose(side)[0] == 0.0 and code_foot_height(side)[0] == 0.0
+    assert code_orientation(side)[0] == pytest.approx(0.36)
+
+
+def test_code_impact_terms_square_the_vertical_forces():
+    from gyf.tasks.rewards import code_collision, code_joint_limits, code_net_force, code_yank
+
+    contact = np.zeros((1, 2, 4, 3))
+    contact[0, 0, 1, 2] = 1000.0  # first substep: not sampled
+    contact[0, 1, 1] = [500.0, 0.0, 30.0]
+    contact[0, 1, 2, 2] = -40.0
+    assert code_collision(ctx(contact_w=contact))[0] == pytest.approx(30.0**2 + 40.0**2)
+    c2 = ctx(step_acc_z=np.array([[2.0, -10.0]]), prev_step_acc_z=np.array([[1.0, -4.0]]))  # masses 5, 1
+    assert code_net_force(c2)[0] == pytest.approx(10.0**2 + 10.0**2)
+    assert code_yank(c2)[0] == pytest.approx(5.0**2 + 6.0**2)
+    q = REGULAR.q.copy()
+    q[2] = -0.888  # calf at its upper limit: 2.5 % of the half range (0.965) past the soft limit
+    assert code_joint_limits(ctx(q=q[None]))[0] == pytest.approx(0.025 * 0.965, rel=1e-6)

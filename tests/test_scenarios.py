@@ -156,3 +156,37 @@ def test_train_plus_adds_standing_falls_to_the_paper_mix():
             assert (ball_speed[pushed] == 0).all()
         else:
             assert (ball_speed == 0).all()
+
+
+def test_drop_code_starts_near_upright_nose_up_with_the_code_joint_spread():
+    kin = Kinematics(get_scenario("drop_code").scene)
+    st = get_scenario("drop_code").sample(kin, np.random.default_rng(3), 200)
+    g = projected_gravity(st.qpos[:, 3:7])
+    # pitch -90 deg +- 1.2 rad, roll +-1.2 rad: the trunk's forward axis points up (g_x < 0) in every start
+    assert (g[:, 0] < -np.cos(1.2) ** 2 + 1e-9).all() and g[:, 0].min() < -0.99
+    q = st.qpos[:, 7:19].reshape(-1, 4, 3)
+    np.testing.assert_array_equal(q[:, :, 0], 0.0)  # hips stay at q_avg's 0
+    assert (q[:, :, 1] >= 0.5 * 2.4708 - 1e-9).all() and (q[:, :, 1] <= 1.5 * 2.4708 + 1e-9).all()
+    assert q[:, :, 1].std() > 0.3
+    np.testing.assert_allclose([kin.lowest_point(x) for x in st.qpos[:20]], 0.1, atol=1e-9)
+    np.testing.assert_array_equal(st.qvel, 0.0)
+
+
+def test_train_code_strikes_only_the_crouched_half_with_the_code_launch():
+    sc = get_scenario("train_code")
+    env = FallEnv(sc, EnvCfg(num_envs=64), seed=2)
+    env.reset()
+    # Crouched: level, 0.268 m up or lifted until the feet clear the floor; the falls start near upright.
+    crouched = (env.sim.qpos[:, 2] < 0.36) & (np.abs(projected_gravity(env.sim.qpos[:, 3:7])[:, 2]) > 0.99)
+    np.testing.assert_array_equal(env.strike, crouched)
+    assert 0.3 < env.strike.mean() < 0.7
+    hold = PDCommand(env.sim.last_action.copy(), np.ones(64))
+    for _ in range(env.disturbance_step):
+        env.step(hold)
+    a, v = env.sim.ball_qpos_adr, env.sim.ball_qvel_adr
+    struck = ~env.ball_gone
+    np.testing.assert_array_equal(struck, env.strike)
+    vel = env.sim.qvel[struck, v : v + 3]
+    assert (np.abs(vel[:, :2]) >= 1.0).all() and (np.abs(vel[:, :2]) <= 5.0).all()
+    np.testing.assert_allclose(vel[:, 2], 0.0)
+    assert env.sim.model.geom("ball").size[0] == pytest.approx(0.17)

@@ -239,9 +239,15 @@ def run_eval(cmd: EvalCmd) -> None:
     table.add_column("metric")
     table.add_column("mean", justify="right")
     table.add_column("std", justify="right")
+    table.add_column("paper protocol mean", justify="right")
+    table.add_column("std", justify="right")
+
+    def num(v):
+        return "-" if v is None else f"{v:.1f}"
+
     for k in METRIC_KEYS:
-        mean, std = s[k]["mean"], s[k]["std"]
-        table.add_row(k, "-" if mean is None else f"{mean:.1f}", "-" if std is None else f"{std:.1f}")
+        p = s["paper_protocol"][k]
+        table.add_row(k, num(s[k]["mean"]), num(s[k]["std"]), num(p["mean"]), num(p["std"]))
     for mode, frac in s["final_mode_fraction"].items():
         table.add_row(f"final mode {mode}", f"{100 * frac:.1f} %", "")
     top = list(s["peak_contact_body_fraction"].items())[:3]

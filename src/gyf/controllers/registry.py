@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Callable, Mapping
 
 from gyf.controllers.base import Controller
-from gyf.controllers.builtin import DampingController, HoldController
+from gyf.controllers.builtin import CODE_DAMPING_KD, DampingController, HoldController
 from gyf.controllers.guardian import Guardian
 from gyf.controllers.policy import PolicyController, shipped_policy_path
 from gyf.planner.model import load_planner
@@ -15,6 +15,7 @@ from gyf.tasks.modes import Mode
 
 BUILTIN: dict[str, Callable[[int], Controller]] = {
     "damping": DampingController,
+    "damping-kd40": lambda n: DampingController(n, kd=CODE_DAMPING_KD),
     "hold": lambda n: HoldController(n, Mode.STANDING),
     "hold-regular": lambda n: HoldController(n, Mode.REGULAR),
     "hold-reversed": lambda n: HoldController(n, Mode.REVERSED),
@@ -40,6 +41,8 @@ GUARDIANS = {
     # The paper's Damping baseline: once the planner detects the fall, damping instead of the
     # transition controller, and damping throughout ("consistently operates in damping mode").
     "gyf-damping": GuardianSpec("standing", transition="damping", recovery="damping"),
+    # The official code's Damping: Kp 0, Kd 40 once the fall is detected (facts sheet 8.3).
+    "gyf-damping-kd40": GuardianSpec("standing", transition="damping-kd40", recovery="damping-kd40"),
     # The paper's ablation "GYF w/o transition": a transition controller trained without ball strikes.
     "gyf-noball": GuardianSpec("standing", transition="transition_noball"),
 }

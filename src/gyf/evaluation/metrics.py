@@ -15,6 +15,10 @@ handover to the end):
 
 a_t is the kinematic acceleration (gravity removed from MuJoCo's
 ``framelinacc``, so free fall reads |a| = g and jerk 0).
+
+Beside these physics-protocol peaks every evaluation also computes the paper's own Table I
+protocol (``PaperProtocolPeaks``), as its official code measures it (facts sheet, 8.2): one
+sample per 20 ms control step, vertical components only, every contact counted.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ import numpy as np
 from gyf.sim.arrays import vec_norm
 
 GRAVITY_W = np.array([0.0, 0.0, -9.81])
+CODE_TRUNK_MASS_KG = 5.204  # [CODE] the nominal trunk mass of the paper's net force (sheet 8.2)
 
 
 def kinematic_acc(framelinacc_w: np.ndarray) -> np.ndarray:
@@ -120,3 +125,46 @@ class MetricAccumulator:
             torque_series_nm=self.torque_series,
             peak_contact_body=self.peak_body.copy(),
         )
+
+
+def paper_contact_force(contact_w: np.ndarray, non_foot_body_ids: np.ndarray) -> np.ndarray:
+    """The paper protocol's contact force: sum_b |F_z,b| over the non-foot bodies at the step's last
+    substep, every contact counted (ground, ball, self): contact_w (n, S, nbody, 3) -> (n,)."""
+    return np.abs(contact_w[:, -1, non_foot_body_ids, 2]).sum(axis=-1)
+
+
+class PaperProtocolPeaks:
+    """Running peaks of the paper's Table I protocol, one sample per control step.
+
+    a_k = (v_k - v_{k-1}) / dt and j_k = (a_k - a_{k-1}) / dt are backward differences of the
+    trunk's world vertical velocity at dt = 20 ms; v_0 is the start state's, so a exists from the
+    first step and j from the second. Net force = 5.204 kg x |a_z|; contact force from
+    ``paper_contact_force``.
+    """
+
+    def __init__(self, vel_z0: np.ndarray, dt_s: float):
+        self.dt_s = dt_s
+        n = len(vel_z0)
+        self.prev_v = vel_z0.astype(np.float64).copy()  # (n,)
+        self.prev_a: np.ndarray | None = None
+        self.peak_contact = np.zeros(n)
+        self.peak_jerk = np.zeros(n)
+        self.peak_acc = np.zeros(n)
+
+    def update(self, vel_z: np.ndarray, contact_n: np.ndarray, active: np.ndarray) -> None:
+        """vel_z (n,) trunk world vertical velocity after the step, contact_n (n,), active (n,) bool."""
+        a = (vel_z - self.prev_v) / self.dt_s
+        j = np.zeros_like(a) if self.prev_a is None else (a - self.prev_a) / self.dt_s
+        self.prev_v, self.prev_a = vel_z.astype(np.float64).copy(), a
+        self.peak_acc = np.where(active, np.maximum(self.peak_acc, np.abs(a)), self.peak_acc)
+        self.peak_jerk = np.where(active, np.maximum(self.peak_jerk, np.abs(j)), self.peak_jerk)
+        self.peak_contact = np.where(active, np.maximum(self.peak_contact, contact_n), self.peak_contact)
+
+    def result(self) -> dict[str, np.ndarray]:
+        """Peaks (n,) under the metric keys of the physics protocol."""
+        return {
+            "peak_contact_force_n": self.peak_contact.copy(),
+            "peak_base_jerk_m_s3": self.peak_jerk.copy(),
+            "peak_base_net_force_n": CODE_TRUNK_MASS_KG * self.peak_acc,
+            "peak_base_acc_m_s2": self.peak_acc.copy(),
+        }

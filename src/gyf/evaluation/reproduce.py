@@ -92,7 +92,13 @@ METHODS = {
     "gyf-damping": ("Damping", "damping"),
     "damping": ("Damping from the handover", "damping"),
     "gyf-noball": ("GYF w/o transition", None),
+    "gyf-damping-kd40": ("Damping, Kd 40 (code)", "damping"),
 }
+TABLE_I_EXTRA = ("gyf-damping-kd40",)  # Table I rows only: the official code's Damping (Kp 0, Kd 40)
+# Table I's scenarios; the official code's near-upright falls are compared with the paper's drop row.
+TABLE_I_SCENARIOS = (*EVAL_SCENARIOS, "drop_code")
+PAPER_SCENARIO = {"drop_code": "drop"}
+PROTOCOLS = ("physics", "paper")
 THIGH_JOINTS = np.array([1, 4, 7, 10])  # thigh of FR, FL, RR, RL in the 12 joints
 # Phase-plane attraction regions: the classifier's g_z bands (``ModeThresholds``) times the mode's
 # nominal mean thigh angle +- this; drawn to read the plot, not computed basins of attraction.
@@ -282,6 +288,8 @@ class Cell:
     controller: str
     scenario: Scenario
     record_states: bool = False
+    paper_protocol: bool = False
+    """A Table I cell: its summary must hold the paper protocol's peaks (older caches lack them)."""
 
     @property
     def policies(self) -> tuple[str, ...]:
@@ -296,7 +304,7 @@ class Cell:
 def plan_cells(cfg: ReproduceCfg, ablation: bool) -> list[Cell]:
     """Every cell the report needs, each once (the ball-3 GYF cell serves two figures)."""
     baselines = ("standing", "gyf-damping", *(("damping",) if cfg.plain_damping else ()))
-    cells = [Cell(c, get_scenario(sc)) for sc in EVAL_SCENARIOS for c in ("gyf", *baselines)]
+    cells = [Cell(c, get_scenario(sc), paper_protocol=True) for sc in TABLE_I_SCENARIOS for c in ("gyf", *baselines, *TABLE_I_EXTRA)]
     cells += [Cell(c, start, True) for start in PHASE_STARTS.values() for c in PHASE_CONTROLLERS]
     cells += [Cell(c, get_scenario(BALL3), True) for c in ("gyf", *baselines, *(("gyf-noball",) if ablation else ()))]
     cells += [Cell(c, get_scenario(f"release{a}")) for a in RELEASE_PITCHES_DEG for c in ("gyf", *baselines)]
@@ -304,7 +312,7 @@ def plan_cells(cfg: ReproduceCfg, ablation: bool) -> list[Cell]:
 
 
 def cell_key(cell: Cell, cfg: ReproduceCfg, hashes: dict[str, str]) -> dict:
-    return {
+    key = {
         "format": CELL_FORMAT,
         "controller": cell.controller,
         "scenario": cell.scenario.name,
@@ -314,6 +322,9 @@ def cell_key(cell: Cell, cfg: ReproduceCfg, hashes: dict[str, str]) -> dict:
         "record_states": cell.record_states,
         "policies": {n: hashes[n] for n in cell.policies},
     }
+    if cell.paper_protocol:
+        key["paper_protocol"] = True
+    return key
 
 
 def is_cached(d: Path, key: dict) -> bool:
@@ -380,8 +391,8 @@ def _summary(cfg: ReproduceCfg, controller: str, scenario: str) -> dict:
     return json.loads((cfg.out / "cells" / scenario / controller / "summary.json").read_text())
 
 
-def _stat(s: dict, key: str) -> str:
-    m = s[key]
+def _stat(m: dict) -> str:
+    """A {mean, std} as "mean ± std"."""
     return "-" if m["mean"] is None else f"{m['mean']:.0f} ± {m['std']:.0f}"
 
 
@@ -390,9 +401,10 @@ def _modes(s: dict) -> str:
     return " / ".join(f"{100 * f[k]:.0f}%" for k in ("regular", "reversed", "standing", "none"))
 
 
-def _sample(s: dict, key: str) -> dict:
+def _sample(s: dict, key: str, protocol: str = "physics") -> dict:
     """A cell's metric as {"mean", "std", "n"}, n its stable rollouts."""
-    return {"mean": s[key]["mean"], "std": s[key]["std"], "n": s["rollouts"] - s["unstable_resets"]}
+    m = _metric(s, key, protocol)
+    return {"mean": m["mean"], "std": m["std"], "n": s["rollouts"] - s["unstable_resets"]}
 
 
 def _pct(v: float | None) -> str:
@@ -414,72 +426,145 @@ def _write_csv(path: Path, header: list[str], rows: list[list]) -> None:
 MODES_HEAD = "final mode reg / rev / stand / none"
 
 
-def table_i(cfg: ReproduceCfg, methods: tuple[str, ...]) -> tuple[str, list[str]]:
-    """Table I and GYF's reductions, each next to the paper's; returns markdown and where we fall short."""
-    head, csv_head = ["scenario", "method", "controller", "rollouts"], ["scenario", "method", "controller", "rollouts"]
-    for key, label in METRICS_I:
-        head += [f"ours {label}", f"paper {label}"]
-        csv_head += [f"{key}_mean", f"{key}_std", f"paper_{key}_mean", f"paper_{key}_std"]
-    md_rows, csv_rows = [], []
-    for sc in EVAL_SCENARIOS:
-        for c in methods:
-            s, (label, paper_row) = _summary(cfg, c, sc), METHODS[c]
-            md, row = [sc, label, f"`{c}`", s["rollouts"]], [sc, label, c, s["rollouts"]]
-            for (key, _), (pm, psd) in zip(METRICS_I, PAPER_TABLE_I[(sc, paper_row)]):
-                md += [_stat(s, key), f"{pm:.0f} ± {psd:.0f}"]
-                row += [s[key]["mean"], s[key]["std"], pm, psd]
-            md_rows.append(md + [_modes(s), s["unstable_resets"]])
-            csv_rows.append(row + [s["unstable_resets"]])
-    _write_csv(cfg.out / "table_i.csv", csv_head + ["unstable_resets"], csv_rows)
+def _metric(s: dict, key: str, protocol: str) -> dict:
+    """A summary's {mean, std} of ``key`` under ``protocol`` ("physics" or "paper")."""
+    return s[key] if protocol == "physics" else s["paper_protocol"][key]
 
-    red_head = ["scenario", "GYF vs"] + [f"{w} {label}" for _, label in METRICS_I for w in ("ours", "paper")]
-    red_csv = ["scenario", "baseline", "controller"] + [f"{w}_{k}_pct" for k, _ in METRICS_I for w in ("ours", "paper")]
-    red_md, red_rows, short = [], [], []
-    for sc in EVAL_SCENARIOS:
+
+def _reductions(cfg: ReproduceCfg, methods: tuple[str, ...], protocol: str) -> list[tuple]:
+    """(scenario, baseline, metric index, ours %, paper %, clearly lower) for GYF against each baseline."""
+    out = []
+    for sc in TABLE_I_SCENARIOS:
         gyf = _summary(cfg, "gyf", sc)
         for c in methods[1:]:
-            base, (label, paper_row) = _summary(cfg, c, sc), METHODS[c]
-            md, row, worse, unclear, weaker = [sc, label], [sc, label, c], [], [], []
-            for i, (key, mlabel) in enumerate(METRICS_I):
-                m, mb = gyf[key]["mean"], base[key]["mean"]
+            base, paper_row = _summary(cfg, c, sc), METHODS[c][1]
+            paper_sc = PAPER_SCENARIO.get(sc, sc)
+            for i, (key, _) in enumerate(METRICS_I):
+                m, mb = _metric(gyf, key, protocol)["mean"], _metric(base, key, protocol)["mean"]
                 ours = None if m is None or mb is None else reduction_pct(m, mb)
-                paper = reduction_pct(PAPER_TABLE_I[(sc, "gyf")][i][0], PAPER_TABLE_I[(sc, paper_row)][i][0])
-                clear = ours is not None and clearly_lower(_sample(gyf, key), _sample(base, key))
-                md += [_pct(ours) + ("" if clear or ours is None or ours >= 0 else " (n.s.)"), _pct(paper)]
-                row += [ours, paper]
-                what = f"{mlabel.split(' [')[0]} {_pct(ours)} (paper {_pct(paper)})"
-                if ours is not None and ours >= 0:
-                    worse.append(what)
-                elif ours is not None and not clear:
-                    unclear.append(what)
-                elif ours is not None and ours > paper / 2:
-                    weaker.append(what)
-            if worse:
-                short.append(f"{sc}: GYF is not lower than {label} in " + ", ".join(worse))
-            if unclear:
-                short.append(
-                    f"{sc}: GYF is lower than {label}, but by less than 1.96 standard errors of the difference, in "
-                    + ", ".join(unclear)
-                )
-            if weaker:
-                short.append(f"{sc}: GYF's reduction against {label} is under half the paper's in " + ", ".join(weaker))
-            red_md.append(md)
-            red_rows.append(row)
-    _write_csv(cfg.out / "table_i_reductions.csv", red_csv, red_rows)
+                paper = reduction_pct(PAPER_TABLE_I[(paper_sc, "gyf")][i][0], PAPER_TABLE_I[(paper_sc, paper_row)][i][0])
+                clear = ours is not None and clearly_lower(_sample(gyf, key, protocol), _sample(base, key, protocol))
+                out.append((sc, c, i, ours, paper, clear))
+    return out
+
+
+def _table_i_protocol(cfg: ReproduceCfg, methods: tuple[str, ...], protocol: str) -> tuple[list[str], list[str]]:
+    """One protocol's Table I and reductions as markdown lines (CSV rows appended to the report's CSVs)."""
+    head = ["scenario", "method", "controller", "rollouts"]
+    for _, label in METRICS_I:
+        head += [f"ours {label}", f"paper {label}"]
+    md_rows = []
+    for sc in TABLE_I_SCENARIOS:
+        for c in methods:
+            s, (label, paper_row) = _summary(cfg, c, sc), METHODS[c]
+            md = [sc, label, f"`{c}`", s["rollouts"]]
+            for (key, _), (pm, psd) in zip(METRICS_I, PAPER_TABLE_I[(PAPER_SCENARIO.get(sc, sc), paper_row)]):
+                md += [_stat(_metric(s, key, protocol)), f"{pm:.0f} ± {psd:.0f}"]
+            md_rows.append(md + [_modes(s), s["unstable_resets"]])
+    red_head = ["scenario", "GYF vs"] + [f"{w} {label}" for _, label in METRICS_I for w in ("ours", "paper")]
+    red_md: dict[tuple[str, str], list] = {}
+    short = []
+    by_pair: dict[tuple[str, str], dict[str, list[str]]] = {}
+    for sc, c, i, ours, paper, clear in _reductions(cfg, methods, protocol):
+        row = red_md.setdefault((sc, c), [sc, METHODS[c][0]])
+        row += [_pct(ours) + ("" if clear or ours is None or ours >= 0 else " (n.s.)"), _pct(paper)]
+        what = f"{METRICS_I[i][1].split(' [')[0]} {_pct(ours)} (paper {_pct(paper)})"
+        kinds = by_pair.setdefault((sc, c), {"worse": [], "unclear": [], "weaker": []})
+        if ours is not None and ours >= 0:
+            kinds["worse"].append(what)
+        elif ours is not None and not clear:
+            kinds["unclear"].append(what)
+        elif ours is not None and ours > paper / 2:
+            kinds["weaker"].append(what)
+    for (sc, c), kinds in by_pair.items():
+        label, tag = METHODS[c][0], f"{protocol} protocol, {sc}"
+        if kinds["worse"]:
+            short.append(f"{tag}: GYF is not lower than {label} in " + ", ".join(kinds["worse"]))
+        if kinds["unclear"]:
+            short.append(
+                f"{tag}: GYF is lower than {label}, but by less than 1.96 standard errors of the difference, in "
+                + ", ".join(kinds["unclear"])
+            )
+        if kinds["weaker"]:
+            short.append(f"{tag}: GYF's reduction against {label} is under half the paper's in " + ", ".join(kinds["weaker"]))
     md = [
-        "## Table I: simulation, GYF against the baselines",
-        "",
-        f"Peaks from the scenario's handover to the end, mean ± std over the stable rollouts of {cfg.rollouts} "
-        "(paper: 5000). Paper values are its Table I; both Damping rows are compared with its Damping row.",
-        "",
         *_md_table(head + [MODES_HEAD, "unstable"], md_rows),
         "",
         "GYF's change against each baseline (negative = GYF lower), ours and the paper's; (n.s.): lower by less "
         "than 1.96 standard errors of the difference of the means (unpaired, so conservative):",
         "",
-        *_md_table(red_head, red_md),
+        *_md_table(red_head, list(red_md.values())),
+    ]
+    return md, short
+
+
+def gap_closed(physics: float | None, paper_protocol: float | None, paper: float) -> float | None:
+    """Share (%) of the gap between our physics-protocol reduction and the paper's that the paper's
+    protocol closes: 0 = no change, 100 = the paper's reduction reached, negative = the gap widens.
+    None when either of ours is missing or there is no gap."""
+    if physics is None or paper_protocol is None or paper == physics:
+        return None
+    return 100.0 * (paper_protocol - physics) / (paper - physics)
+
+
+def table_i(cfg: ReproduceCfg, methods: tuple[str, ...]) -> tuple[str, list[str]]:
+    """Table I and GYF's reductions under both protocols, each next to the paper's, and how much of the gap
+    to the paper's reductions its protocol closes; returns markdown and where we fall short."""
+    csv_head = ["protocol", "scenario", "method", "controller", "rollouts"]
+    for key, _ in METRICS_I:
+        csv_head += [f"{key}_mean", f"{key}_std", f"paper_{key}_mean", f"paper_{key}_std"]
+    csv_rows, red_rows, sections, short = [], [], [], []
+    for protocol in PROTOCOLS:
+        for sc in TABLE_I_SCENARIOS:
+            for c in methods:
+                s, (label, paper_row) = _summary(cfg, c, sc), METHODS[c]
+                row = [protocol, sc, label, c, s["rollouts"]]
+                for (key, _), (pm, psd) in zip(METRICS_I, PAPER_TABLE_I[(PAPER_SCENARIO.get(sc, sc), paper_row)]):
+                    m = _metric(s, key, protocol)
+                    row += [m["mean"], m["std"], pm, psd]
+                csv_rows.append(row + [s["unstable_resets"]])
+        red_rows += [[protocol, sc, METHODS[c][0], c, METRICS_I[i][0], ours, paper, clear]
+                     for sc, c, i, ours, paper, clear in _reductions(cfg, methods, protocol)]
+        md, sh = _table_i_protocol(cfg, methods, protocol)
+        sections.append((protocol, md))
+        short += sh
+    _write_csv(cfg.out / "table_i.csv", csv_head + ["unstable_resets"], csv_rows)
+    _write_csv(
+        cfg.out / "table_i_reductions.csv",
+        ["protocol", "scenario", "baseline", "controller", "metric", "ours_pct", "paper_pct", "clearly_lower"],
+        red_rows,
+    )
+    phys = {(sc, c, i): (o, p) for sc, c, i, o, p, _ in _reductions(cfg, methods, "physics")}
+    gap_md = []
+    for sc, c, i, ours, paper, _ in _reductions(cfg, methods, "paper"):
+        o_phys = phys[(sc, c, i)][0]
+        closed = gap_closed(o_phys, ours, paper)
+        gap_md.append([sc, METHODS[c][0], METRICS_I[i][1].split(" [")[0], _pct(paper), _pct(o_phys), _pct(ours),
+                       "-" if closed is None else f"{closed:.0f} %"])
+    md = [
+        "## Table I: simulation, GYF against the baselines",
         "",
-        "CSV: `table_i.csv`, `table_i_reductions.csv`.",
+        f"Peaks from the scenario's handover to the end, mean ± std over the stable rollouts of {cfg.rollouts} "
+        "(paper: 5000), under two protocols (`docs/simulation.md`, 'Metrics'). **Physics protocol** (ours): maxima "
+        "over the 5 ms physics steps of 3-D magnitudes, ground contacts only. **Paper protocol** (its official "
+        "code's, facts sheet 8.2): one sample per 20 ms control step, vertical components only, every contact on "
+        "the 13 non-foot bodies counted (the ball's too), the trunk's acceleration and jerk as 20 ms differences of "
+        "its vertical velocity, net force 5.204 kg × |a_z|. Paper values are its Table I; every Damping row is "
+        "compared with its Damping row, and `drop_code` (the official code's near-upright falls) with its `drop` row.",
+        "",
+    ]
+    for protocol, lines in sections:
+        md += [f"### {protocol.capitalize()} protocol", "", *lines, ""]
+    md += [
+        "### How much of the gap to the paper's reductions its protocol closes",
+        "",
+        "Per cell: the paper's reduction, ours under each protocol, and the share of the gap between our "
+        "physics-protocol reduction and the paper's that measuring like the paper closes (100 %: the paper's "
+        "reduction reached; negative: the gap widens).",
+        "",
+        *_md_table(["scenario", "GYF vs", "metric", "paper", "ours, physics", "ours, paper protocol", "gap closed"], gap_md),
+        "",
+        "CSV: `table_i.csv`, `table_i_reductions.csv` (a `protocol` column each).",
     ]
     return "\n".join(md) + "\n", short
 
@@ -563,7 +648,7 @@ def contact_torque(cfg: ReproduceCfg, methods: tuple[str, ...]) -> str:
         contact[c] = r["launch_contact_mean"], r["launch_contact_std"]
         torque[c] = r["launch_torque_mean"], r["launch_torque_std"]
         summ = _summary(cfg, c, BALL3)
-        peak = _stat(summ, "peak_contact_force_n")
+        peak = _stat(summ["peak_contact_force_n"])
         rows.append([label, peak, f"{np.nanmax(contact[c][0]):.0f}", f"{float(r['launch_torque_avg']):.1f}", _modes(summ)])
     t = np.arange(len(next(iter(contact.values()))[0])) * PHYSICS_DT_S
     _curves(
@@ -657,7 +742,7 @@ def table_ii(cfg: ReproduceCfg, methods: tuple[str, ...]) -> tuple[str, list[str
             s, (label, paper_row) = _summary(cfg, c, f"release{a}"), METHODS[c]
             md, row = [f"{a}°", label, f"`{c}`"], [a, label, c]
             for (key, _), p in zip(METRICS_II, PAPER_TABLE_II[(a, paper_row)]):
-                md += [_stat(s, key), f"{p:.1f}"]
+                md += [_stat(s[key]), f"{p:.1f}"]
                 row += [s[key]["mean"], s[key]["std"], p]
             means[c] = [s[key]["mean"] for key, _ in METRICS_II]
             md_rows.append(md + [_modes(s)])
@@ -697,6 +782,8 @@ def _method_notes(cfg: ReproduceCfg) -> str:
         "* **Damping** (`gyf-damping`), the paper's baseline: the same Guardian and planner with the damping "
         "controller (Kp 0, Kd 0.5) in the transition and the recovery slot, so once the planner detects the fall "
         "the robot stays in damping mode.",
+        "* **Damping, Kd 40 (code)** (`gyf-damping-kd40`), Table I only: the same with Kp 0, Kd 40, the damping "
+        "mode of the paper's official code (facts sheet 8.3), to show which the paper's Damping numbers resemble.",
     ]
     if cfg.plain_damping:
         lines.append(
@@ -706,9 +793,10 @@ def _method_notes(cfg: ReproduceCfg) -> str:
         )
     lines += [
         "",
-        "Every cell uses the same seed, so all methods see the same starts, randomization draws and noise. Our peak "
-        "jerk is differenced at the 5 ms physics step, which makes it several times the paper's for every method "
-        "(`docs/simulation.md`, 'Metrics'): compare jerk between methods rather than with the paper's values.",
+        "Every cell uses the same seed, so all methods see the same starts, randomization draws and noise. Under "
+        "the physics protocol peak jerk is differenced at the 5 ms physics step, which makes it several times the "
+        "paper's for every method; the paper protocol's 20 ms differences are what the paper's values mean "
+        "(`docs/simulation.md`, 'Metrics').",
         "",
     ]
     return "\n".join(lines)
@@ -719,7 +807,7 @@ def write_report(
     notes: list[str], wall_s: float, ran: int,
 ) -> Path:
     methods = ("gyf", "standing", "gyf-damping", *(("damping",) if cfg.plain_damping else ()))
-    t1, short_i = table_i(cfg, methods)
+    t1, short_i = table_i(cfg, (*methods, *TABLE_I_EXTRA))
     t2, short_ii = table_ii(cfg, methods)
     abl, short_abl = ablation(cfg, notes)
     sections = [t1, phase_plane(cfg), contact_torque(cfg, methods), abl, t2]

@@ -1,7 +1,8 @@
 """Run a controller on a scenario for N seeded rollouts and write the results.
 
 Outputs in ``out_dir``: ``rollouts.csv`` (one row per rollout), ``summary.json``
-(means and standard deviations over the stable rollouts) and ``series.npz``
+(means and standard deviations over the stable rollouts; the physics protocol's peaks under
+the metric keys, the paper's protocol's under ``paper_protocol``, see ``metrics.py``) and ``series.npz``
 (physics-rate non-foot contact force and joint-torque magnitude per rollout).
 With ``record_states`` the result also holds every rollout's robot state at
 control rate (``RolloutStates``), for phase planes; off by default, it costs
@@ -29,7 +30,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, Ti
 
 from gyf.controllers.base import Controller, FallAware, mix_commands
 from gyf.controllers.registry import make_controller
-from gyf.evaluation.metrics import MetricAccumulator, kinematic_acc
+from gyf.evaluation.metrics import MetricAccumulator, PaperProtocolPeaks, kinematic_acc, paper_contact_force
 from gyf.robot.go1_model import PHYSICS_DT_S, SENSED_BODIES
 from gyf.sim.arrays import vec_norm
 from gyf.sim.batch_sim import CONTROL_DT_S, SUBSTEPS
@@ -58,6 +59,7 @@ class RolloutStates:
 class EvalResult:
     summary: dict
     peaks: dict[str, np.ndarray]  # metric -> (N,), NaN for unstable rollouts
+    paper_peaks: dict[str, np.ndarray]  # the same under the paper's protocol
     final_mode: np.ndarray  # (N,) Mode values
     unstable: np.ndarray  # (N,) bool
     contact_series_n: np.ndarray  # (N, T) float32
@@ -118,6 +120,7 @@ def run_rollouts(
     # Whether the robot was still on its hind feet when the disturbance came (working phase held).
     standing_at_disturbance = np.zeros(rollouts, dtype=bool)
     peaks = {k: np.full(rollouts, np.nan) for k in METRIC_KEYS}
+    paper_peaks = {k: np.full(rollouts, np.nan) for k in METRIC_KEYS}
     final_mode = np.zeros(rollouts, dtype=np.int64)
     unstable_all = np.zeros(rollouts, dtype=bool)
     peak_body = np.full(rollouts, -1, dtype=np.int64)
@@ -138,6 +141,7 @@ def run_rollouts(
             if working_ctrl is not None:
                 working_ctrl.reset(np.arange(batch))
             acc = MetricAccumulator(batch, steps, SUBSTEPS, PHYSICS_DT_S, env.sim.body_mass[:, env.sim.trunk_id].copy())
+            paper = PaperProtocolPeaks(env.sim.qvel[:, 2], CONTROL_DT_S)
             bad = np.zeros(batch, dtype=bool)
             standing_by = np.zeros(batch, dtype=bool)
             falling = np.ones(batch, dtype=bool)
@@ -156,13 +160,9 @@ def run_rollouts(
                 out = env.step(cmd)
                 r = out.record
                 body_contact = vec_norm(r.ground_contact_w)  # (n, S, B)
-                acc.update(
-                    kinematic_acc(r.base_acc_w),
-                    body_contact.sum(axis=-1),
-                    r.torque,
-                    (out.active | env.active) & falling,  # from the handover step on (the ball's first contact)
-                    body_contact,
-                )
+                counted = (out.active | env.active) & falling  # from the handover step on (the ball's first contact)
+                acc.update(kinematic_acc(r.base_acc_w), body_contact.sum(axis=-1), r.torque, counted, body_contact)
+                paper.update(env.sim.qvel[:, 2], paper_contact_force(r.contact_w, env.sim.non_foot_body_ids), counted)
                 bad |= out.unstable
                 obs = out.obs_history
                 if record_states:
@@ -171,10 +171,12 @@ def run_rollouts(
                     standing_by |= env.modes() == Mode.STANDING
             res = acc.result()
             ok = ~bad[:k]
+            paper_res = paper.result()
             for key in METRIC_KEYS:
                 vals = getattr(res, key)[:k].copy()
                 vals[~ok] = np.nan
                 peaks[key][sl] = vals
+                paper_peaks[key][sl] = np.where(ok, paper_res[key][:k], np.nan)
             final_mode[sl] = np.where(ok, env.modes()[:k], Mode.NONE)
             peak_body[sl] = res.peak_contact_body[:k]
             stood_up[sl] = standing_by[:k]
@@ -184,6 +186,7 @@ def run_rollouts(
             progress.update(task, advance=k)
     wall = time.perf_counter() - t0
     summary = _summarize(controller, scenario, rollouts, seed, peaks, final_mode, unstable_all, wall)
+    summary["paper_protocol"] = _mean_std(paper_peaks, ~unstable_all)
     summary["peak_contact_body_fraction"] = peak_body_fractions(peak_body[~unstable_all])
     if working_ctrl is not None:
         summary["working_policy"] = working
@@ -195,7 +198,7 @@ def run_rollouts(
         success = stood_up & (final_mode == Mode.STANDING)
         summary["standing_success_fraction"] = float(success[ok].mean()) if ok.any() else 0.0
     states = RolloutStates(qpos_all, ball_all) if record_states else None
-    return EvalResult(summary, peaks, final_mode, unstable_all, contact, torque, peak_body, wall, states)
+    return EvalResult(summary, peaks, paper_peaks, final_mode, unstable_all, contact, torque, peak_body, wall, states)
 
 
 def peak_body_name(index: int) -> str:
@@ -211,12 +214,19 @@ def peak_body_fractions(peak_body: np.ndarray) -> dict[str, float]:
     return {peak_body_name(int(idx[i])): float(counts[i] / peak_body.size) for i in order}
 
 
+def _mean_std(peaks: dict[str, np.ndarray], ok: np.ndarray) -> dict[str, dict]:
+    """Each metric's {mean, std} over the ``ok`` rollouts (None when there are none)."""
+    out = {}
+    for key in METRIC_KEYS:
+        v = peaks[key][ok]
+        out[key] = {"mean": float(v.mean()) if v.size else None, "std": float(v.std()) if v.size else None}
+    return out
+
+
 def _summarize(controller, scenario, rollouts, seed, peaks, final_mode, unstable, wall) -> dict:
     ok = ~unstable
     summary: dict = {"controller": controller, "scenario": scenario, "rollouts": rollouts, "seed": seed}
-    for key in METRIC_KEYS:
-        v = peaks[key][ok]
-        summary[key] = {"mean": float(v.mean()) if v.size else None, "std": float(v.std()) if v.size else None}
+    summary.update(_mean_std(peaks, ok))
     modes = final_mode[ok]
     summary["final_mode_fraction"] = {
         MODE_NAMES[m]: float((modes == m).mean()) if modes.size else 0.0
@@ -227,13 +237,18 @@ def _summarize(controller, scenario, rollouts, seed, peaks, final_mode, unstable
     return summary
 
 
+def _cell(v: float) -> str:
+    return "" if np.isnan(v) else f"{v:.4f}"
+
+
 def write_results(result: EvalResult, out_dir: Path) -> None:
     out_dir.mkdir(parents=True, exist_ok=True)
     with open(out_dir / "rollouts.csv", "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["rollout", *METRIC_KEYS, "peak_contact_body", "final_mode", "unstable"])
+        paper_keys = [f"paper_{k}" for k in METRIC_KEYS]
+        w.writerow(["rollout", *METRIC_KEYS, *paper_keys, "peak_contact_body", "final_mode", "unstable"])
         for i in range(len(result.final_mode)):
-            vals = ["" if np.isnan(result.peaks[k][i]) else f"{result.peaks[k][i]:.4f}" for k in METRIC_KEYS]
+            vals = [_cell(result.peaks[k][i]) for k in METRIC_KEYS] + [_cell(result.paper_peaks[k][i]) for k in METRIC_KEYS]
             body = peak_body_name(int(result.peak_contact_body[i]))
             w.writerow([i, *vals, body, MODE_NAMES[Mode(result.final_mode[i])], int(result.unstable[i])])
     (out_dir / "summary.json").write_text(json.dumps(result.summary, indent=2) + "\n")

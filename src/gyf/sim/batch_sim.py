@@ -121,6 +121,7 @@ class BatchSim:
         self._history_len = math.ceil(self.delay_substeps / SUBSTEPS) + 1
         self._actions = np.zeros((self._history_len, self.n, c.NUM_JOINTS))
         self._kp_scales = np.ones((self._history_len, self.n))
+        self._kd_scales = np.ones((self._history_len, self.n))
         # Substep j of a step uses the action issued at (j - delay) substeps.
         self._ctrl_slot = np.array(
             [math.ceil((self.delay_substeps - j) / SUBSTEPS) for j in range(SUBSTEPS)]
@@ -148,7 +149,7 @@ class BatchSim:
         self.sensed_body_mass = m.body_mass[self.sensed_body_ids].copy()  # nominal (B,)
         self._out: dict = {}
         self.reset_default(np.arange(self.n))
-        self._apply_gains(np.arange(self.n), np.ones(self.n))
+        self._apply_gains(np.arange(self.n), np.ones(self.n), np.ones(self.n))
 
     # --- state ----------------------------------------------------------------
     def reset_default(self, ids: np.ndarray) -> None:
@@ -156,6 +157,7 @@ class BatchSim:
         self.batch.reset(ids, stage=mujoco.mjtStage.mjSTAGE_NONE)
         self._actions[:, ids] = 0.0
         self._kp_scales[:, ids] = 1.0
+        self._kd_scales[:, ids] = 1.0
         self._warn_total[ids] = self.batch.warning[ids, :, 1].sum(axis=1)
 
     def set_state(self, ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, q_target: np.ndarray) -> None:
@@ -171,6 +173,7 @@ class BatchSim:
         self.ctrl[ids] = q_target
         self._actions[:, ids] = q_target[None]
         self._kp_scales[:, ids] = 1.0
+        self._kd_scales[:, ids] = 1.0
         self.batch.forward(ids)
         self._warn_total[ids] = self.batch.warning[ids, :, 1].sum(axis=1)
 
@@ -190,18 +193,18 @@ class BatchSim:
         self.qvel[ids, v + 3 : v + 6] = 0.0
 
     # --- gains ----------------------------------------------------------------
-    def _apply_gains(self, ids: np.ndarray, kp_scale: np.ndarray) -> None:
+    def _apply_gains(self, ids: np.ndarray, kp_scale: np.ndarray, kd_scale: np.ndarray) -> None:
         kp = self.kp[ids] * kp_scale[:, None]
         self._gain[ids, :, 0] = kp
         self._bias[ids, :, 1] = -kp
-        self._bias[ids, :, 2] = -self.kd[ids]
+        self._bias[ids, :, 2] = -self.kd[ids] * kd_scale[:, None]
 
     # --- stepping ---------------------------------------------------------------
-    def step(self, action: np.ndarray, kp_scale: np.ndarray | None = None) -> StepRecord:
+    def step(self, action: np.ndarray, kp_scale: np.ndarray | None = None, kd_scale: np.ndarray | None = None) -> StepRecord:
         """Advance every simulation by one control step.
 
         action: (n, 12) joint targets (rad), clipped to the PD target range (c.TARGET_*).
-        kp_scale: (n,) multiplier of each simulation's Kp this step (0 = damping).
+        kp_scale, kd_scale: (n,) multipliers of each simulation's Kp and Kd this step (Kp 0 = damping).
         """
         self._actions = np.roll(self._actions, 1, axis=0)
         self._actions[0] = np.clip(action, c.TARGET_LOWER_RAD, c.TARGET_UPPER_RAD)
@@ -209,7 +212,10 @@ class BatchSim:
         # takes the delay of the step's first substep, rounded to whole control steps.
         self._kp_scales = np.roll(self._kp_scales, 1, axis=0)
         self._kp_scales[0] = 1.0 if kp_scale is None else kp_scale
-        self._apply_gains(np.arange(self.n), self._kp_scales[self._ctrl_slot[0]])
+        self._kd_scales = np.roll(self._kd_scales, 1, axis=0)
+        self._kd_scales[0] = 1.0 if kd_scale is None else kd_scale
+        slot = self._ctrl_slot[0]
+        self._apply_gains(np.arange(self.n), self._kp_scales[slot], self._kd_scales[slot])
         self._ctrl[:] = self._actions[self._ctrl_slot].transpose(1, 0, 2)
         out = self.batch.rollout(
             SUBSTEPS,

@@ -109,7 +109,7 @@ class FallEnv:
         return add_noise(obs, self.cfg.noise, self.rng)
 
     def step(self, cmd: PDCommand) -> EnvStep:
-        rec = self.sim.step(cmd.q_target, cmd.kp_scale)
+        rec = self.sim.step(cmd.q_target, cmd.kp_scale, cmd.kd_scale)
         was_active = self.active.copy()
         self.step_count += 1
         if self.scenario.disturbance != "none":
