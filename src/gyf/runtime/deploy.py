@@ -14,6 +14,11 @@ from gyf.runtime.protocol import UdpRobot
 from gyf.runtime.runtime import RunResult, RuntimeCfg, run
 
 SIM_START_TIMEOUT_S = 60.0  # importing MuJoCo and building the scene on a loaded machine
+LOG_NAME = "run.gyflog"
+
+
+class RobotFault(UserError):
+    """The runtime stopped on a fault (after holding damping): one line, non-zero exit."""
 
 
 @dataclass(frozen=True)
@@ -56,3 +61,35 @@ def deploy_sim(
             proc.terminate()
             proc.wait(timeout=10.0)
         robot.close()
+
+
+def run_deploy_cmd(cmd) -> str:
+    """``gyf deploy`` (a ``cli.DeployCmd``): run, then the report's lines; a fault raises ``RobotFault``."""
+    cfg = RuntimeCfg(inference_deadline_s=cmd.inference_deadline_ms / 1e3, duration_s=cmd.duration_s,
+                     contact_threshold=cmd.foot_force_threshold)
+    log = cmd.out / LOG_NAME
+    if cmd.robot == "go1":
+        from gyf.runtime.go1_robot import Go1Robot
+
+        m = load_manifest(cmd.guardian)
+        robot = Go1Robot()
+        try:
+            result = run(robot, m, cfg, log)
+        finally:
+            robot.close()
+        summary = None
+    else:
+        r = deploy_sim(cmd.guardian, cmd.scenario, cmd.rollouts, cmd.seed, log, cmd.out, cfg, cmd.randomize, cmd.noise,
+                       cmd.stop_state_after_s)
+        result, summary = r.result, r.summary
+    if not result.ok:
+        raise RobotFault(f"{result.message}; damping held, exiting (log {log})")
+    lines = [f"{result.steps} steps; {result.message or 'done'}; log {log}"]
+    if summary is not None:
+        p = summary["peak_contact_force_n"]
+        lines.append(
+            f"{summary['rollouts']} {summary['scenario']} rollouts in real time: mean peak contact force {p['mean']:.1f} N "
+            f"(std {p['std']:.1f}), {summary['unstable']} unstable, worst real-time lag "
+            f"{1e3 * summary['max_real_time_lag_s']:.1f} ms; {cmd.out}/rollouts.csv, summary.json"
+        )
+    return "\n".join(lines)
