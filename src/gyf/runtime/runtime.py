@@ -33,6 +33,7 @@ from gyf.runtime.policy_runtime import Decision, GuardianPolicy, RobotState, obs
 from gyf.runtime.runlog import FAULT_CODE, RunLog
 
 DAMPING_CHOICE = -1
+TARGET_SLACK_RAD = 1e-3  # float32 rounding of a clipped target; within it the clamp applies, past it damping
 
 
 @dataclass
@@ -121,12 +122,16 @@ def state_fault(s: RobotState, m: Manifest) -> str | None:
 
 
 def decision_fault(d: Decision, m: Manifest) -> str | None:
-    """Why the guardian's outputs must not reach the motors (NaN targets or logits, absurd height), or None."""
+    """Why the guardian's outputs must not reach the motors (NaN, absurd height, target out of range), or None."""
     lo, hi = m.limits.height_range_m
     if not (np.isfinite(d.q_target).all() and np.isfinite(d.logits).all() and math.isfinite(d.height_m)):
         return "non-finite network output"
     if not lo <= d.height_m <= hi:
         return f"planner height estimate {d.height_m:.2f} m out of range"
+    # The graphs clip to this range themselves: a target past it is a broken file, not a pose.
+    lim = m.limits
+    if ((d.q_target < lim.target_lower_rad - TARGET_SLACK_RAD) | (d.q_target > lim.target_upper_rad + TARGET_SLACK_RAD)).any():
+        return "joint target outside the range the robot accepts"
     return None
 
 
