@@ -520,7 +520,7 @@ class DeployBenchCmd:
 class DeployPlotCmd:
     """Draw a run log: g_z, the chosen skill, joint targets against positions, loop timing."""
 
-    log: tyro.conf.Positional[Path]
+    log: tyro.conf.Positional[Path] = Path("runs/deploy/run.gyflog")
     out: Path | None = None
     """PNG to write (default: the log's name with .png)."""
 
