@@ -40,7 +40,7 @@ from gyf.sim.arrays import vec_norm
 from gyf.sim.batch_sim import CONTROL_DT_S, SUBSTEPS, BatchSim, SimCfg
 from gyf.sim.randomization import RandomizationCfg, apply_randomization
 from gyf.tasks.fall_env import BALL_TIMEOUT_S
-from gyf.tasks.observations import FOOT_CONTACT_THRESHOLD_N, NoiseCfg, quat_rotate_inverse
+from gyf.tasks.observations import NoiseCfg, quat_rotate_inverse
 from gyf.tasks.scenarios import Kinematics, ball_launch, get_scenario, horizontal_dirs
 
 ACTION_DELAY_S = 0.02  # [PAPER] the evaluation's action delay
