@@ -54,6 +54,7 @@ def ctx(**kw):
         foot_height_m=np.full((n, 4), 0.02),
         step_acc_z=np.zeros((n, B)),
         prev_step_acc_z=np.zeros((n, B)),
+        ground_contact_w=np.zeros((n, S, B, 3)),
     )
     base.update(kw)
     return RewardContext(**base)
@@ -184,3 +185,14 @@ def test_code_impact_terms_square_the_vertical_forces():
     q = REGULAR.q.copy()
     q[2] = -0.888  # calf at its upper limit: 2.5 % of the half range (0.965) past the soft limit
     assert code_joint_limits(ctx(q=q[None]))[0] == pytest.approx(0.025 * 0.965, rel=1e-6)
+
+
+def test_ground_contact_terms_read_the_evaluated_quantity_mean_and_peak():
+    from gyf.tasks.rewards import safety_ground_contact, safety_ground_contact_peak
+
+    ground = np.zeros((1, 2, 2, 3))  # (n, S, B, 3)
+    ground[0, 0, 0] = [30.0, 0.0, 40.0]  # |F| = 50 on the trunk
+    ground[0, 1, 1] = [0.0, 0.0, 150.0]  # 150 on a calf at the second substep
+    c = ctx(ground_contact_w=ground)
+    assert safety_ground_contact(c)[0] == pytest.approx(100.0)
+    assert safety_ground_contact_peak(c)[0] == pytest.approx(150.0)

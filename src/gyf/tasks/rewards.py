@@ -33,6 +33,8 @@ class RewardContext:
     goal_modes: the stable modes that count as the task's success.
     ang_vel_b (n, 3): trunk angular velocity (body frame); foot_contact (n, 4) bool, FR FL RR RL.
     foot_height_m (n, 4): world z of the foot centres.
+    ground_contact_w (n, S, B, 3): contact force between each sensed (non-foot) body and the ground,
+    the quantity the evaluation's contact-force metric sums.
     step_acc_z (n, B), prev_step_acc_z (n, B): each sensed body's vertical kinematic acceleration
     over this control step and the last (the 20 ms velocity difference: the substeps' mean);
     a fresh episode's previous step is its first, so that it has no yank.
@@ -61,6 +63,7 @@ class RewardContext:
     foot_height_m: np.ndarray
     step_acc_z: np.ndarray
     prev_step_acc_z: np.ndarray
+    ground_contact_w: np.ndarray
 
     def net_force_z(self) -> np.ndarray:
         """Vertical net force m a_z of each sensed body at each substep, (n, S, B)."""
@@ -109,6 +112,17 @@ def safety_yank_z(ctx: RewardContext) -> np.ndarray:
     f = ctx.net_force_z()
     full = np.concatenate([ctx.prev_net_force_z[:, None], f], axis=1)
     return (np.abs(np.diff(full, axis=1)) / ctx.physics_dt_s).sum(axis=-1).mean(axis=1)
+
+
+def safety_ground_contact(ctx: RewardContext) -> np.ndarray:
+    """Mean over substeps of sum_b |F_ground,b| on the non-foot bodies (N): the evaluated contact force,
+    ground only (a robot kneeling on its shins pays for it every step)."""
+    return vec_norm(ctx.ground_contact_w).sum(axis=-1).mean(axis=1)
+
+
+def safety_ground_contact_peak(ctx: RewardContext) -> np.ndarray:
+    """Max over substeps of sum_b |F_ground,b| on the non-foot bodies (N): the metric's own peak."""
+    return vec_norm(ctx.ground_contact_w).sum(axis=-1).max(axis=1)
 
 
 def safety_base_acc(ctx: RewardContext) -> np.ndarray:
@@ -241,6 +255,8 @@ TERMS = {
         safety_contact_force_z,
         safety_net_force_z,
         safety_yank_z,
+        safety_ground_contact,
+        safety_ground_contact_peak,
         safety_base_acc,
         safety_base_jerk,
         smooth_torque,

@@ -196,6 +196,7 @@ class RLTask:
             foot_height_m=sim.xpos[:, sim.foot_body_ids, 2],
             step_acc_z=step_acc_z,
             prev_step_acc_z=prev_step_acc_z,
+            ground_contact_w=rec.ground_contact_w,
         )
         stable = ~out.unstable  # a diverged step's records are not physics: kept out of rewards and logs
         reward = np.zeros(self.n)
