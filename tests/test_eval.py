@@ -1,14 +1,15 @@
 """Evaluation end to end: determinism, outputs, unstable handling."""
 
+import csv
 import json
 
 import numpy as np
 
-from gyf.controllers.base import PDCommand
-from gyf.evaluation.metrics import MetricAccumulator
+from gyf.sim.command import PDCommand
 from gyf.evaluation.runner import METRIC_KEYS, run_rollouts, write_results
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.modes import REGULAR
+from gyf.tasks.safety import SafetyPeaks
 from gyf.tasks.scenarios import get_scenario
 
 SMALL = EnvCfg(num_envs=8)
@@ -74,15 +75,21 @@ def test_unstable_env_is_reset_and_counted():
 
 
 def test_peaks_count_only_from_the_handover():
-    acc = MetricAccumulator(2, 2, 2, 0.005, base_mass_kg=np.array([5.0, 5.0]))
+    acc = SafetyPeaks(2)
     still = np.zeros((2, 2, 3))
     big = np.array([500.0, 500.0])[:, None] * np.ones((2, 2))
     # Step 1: both bodies pressed with 500 N, only env 1 handed over; step 2: 100 N, both.
-    acc.update(still, big, np.zeros((2, 2, 12)), active=np.array([False, True]))
-    acc.update(still, big / 5, np.zeros((2, 2, 12)), active=np.array([True, True]))
-    r = acc.result()
-    np.testing.assert_allclose(r.peak_contact_force_n, [100.0, 500.0])
-    assert r.contact_force_series_n[0].tolist() == [500.0, 500.0, 100.0, 100.0]  # series keep every step
+    acc.update(still, big, active=np.array([False, True]))
+    acc.update(still, big / 5, active=np.array([True, True]))
+    np.testing.assert_allclose(acc.result(np.full(2, 5.0))["peak_contact_force_n"], [100.0, 500.0])
+
+
+def test_series_keep_every_step_before_the_handover():
+    r = run_rollouts("damping", "ball", 2, seed=0, env_cfg=EnvCfg(num_envs=2), show_progress=False, working="hold")
+    # 4 s at 200 Hz. PD-holding the standing pose topples within the 1 s before the ball: the series
+    # records those impacts, the peaks (from the ball's first contact on) do not count them.
+    assert r.contact_series_n.shape == (2, 200 * 4)
+    assert (r.contact_series_n[:, :200].max(axis=1) > 100.0).all()
 
 
 def test_ball_scenario_records_the_working_policy():
@@ -115,7 +122,23 @@ def test_summary_and_csv_name_the_body_that_bore_each_peak(tmp_path):
     assert (r.peak_contact_body >= 0).all()  # a limp robot dropped from 0.1 m always lands on more than its feet
     write_results(r, tmp_path)
     rows = (tmp_path / "rollouts.csv").read_text().splitlines()
-    assert rows[0].split(",")[5] == "peak_contact_body"
+    assert rows[0].split(",")[9] == "peak_contact_body"
     from gyf.robot.go1_model import SENSED_BODIES
 
-    assert all(row.split(",")[5] in SENSED_BODIES for row in rows[1:])
+    assert all(row.split(",")[9] in SENSED_BODIES for row in rows[1:])
+
+
+def test_every_evaluation_writes_both_protocols(tmp_path):
+    r = run_rollouts("damping", "drop", 8, seed=0, env_cfg=SMALL, show_progress=False)
+    write_results(r, tmp_path)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert set(summary["paper_protocol"]) == set(METRIC_KEYS)
+    with open(tmp_path / "rollouts.csv") as f:
+        rows = list(csv.DictReader(f))
+    for k in METRIC_KEYS:
+        paper = np.array([float(row[f"paper_{k}"]) for row in rows])
+        np.testing.assert_allclose(summary["paper_protocol"][k]["mean"], paper.mean(), rtol=1e-6)
+    # Sampled once per 20 ms and vertical only, the paper's peaks lie below ours on a limp drop.
+    ours = np.array([float(row["peak_contact_force_n"]) for row in rows])
+    assert (np.array([float(row["paper_peak_contact_force_n"]) for row in rows]) <= ours * 1.5).all()
+    assert summary["paper_protocol"]["peak_base_jerk_m_s3"]["mean"] < summary["peak_base_jerk_m_s3"]["mean"] / 2

@@ -7,11 +7,12 @@ import torch
 from gyf.controllers.base import FallAware
 from gyf.controllers.builtin import HoldController
 from gyf.controllers.guardian import FRESH_HEIGHT_PASSES, Guardian, dispatch
-from gyf.controllers.policy import shipped_policy_path
+from gyf.policy_store import shipped_policy_path
 from gyf.controllers.registry import CONTROLLERS, make_controller
-from gyf.evaluation.runner import needs_working_stand_in, run_rollouts
-from gyf.planner.model import CMD, PREV_HEIGHT, PREV_SIGMA, PlannerNet, planner_record
-from gyf.planner.rules import INITIAL_HEIGHT_M, SETTLE_STEPS, Skill
+from gyf.controllers.handover import needs_stand_in
+from gyf.evaluation.runner import run_rollouts
+from gyf.controllers.planner import CMD, PREV_HEIGHT, PREV_SIGMA, PlannerNet, planner_record
+from gyf.controllers.planner_rules import INITIAL_HEIGHT_M, SETTLE_STEPS, Skill
 from gyf.tasks.fall_env import EnvCfg
 from gyf.tasks.modes import Mode, NOMINAL
 from gyf.tasks.observations import FOOT_CONTACT, GRAVITY, OBS_DIM, OBS_HISTORY_DIM
@@ -156,7 +157,8 @@ def test_gyf_hold_runs_a_ball_rollout_without_a_working_stand_in(untrained_plann
     assert {"gyf", "gyf-hold"} <= set(CONTROLLERS)
     g = make_controller("gyf-hold", 2)
     assert isinstance(g, Guardian) and g.controllers[0].name == "hold[standing]"
-    assert not needs_working_stand_in(g, "ball_contact") and needs_working_stand_in(HoldController(2), "ball_contact")
+    assert not needs_stand_in("gyf-hold", "ball_contact") and needs_stand_in("hold", "ball_contact")
+    assert not needs_stand_in("hold", "start")
     # Were a stand-in built, the unknown working name would raise.
     r = run_rollouts("gyf-hold", "ball", 2, seed=0, env_cfg=EnvCfg(num_envs=2, nthread=1), show_progress=False, working="none")
     assert r.summary["controller"] == "gyf-hold" and "working_policy" not in r.summary

@@ -3,15 +3,8 @@
 import numpy as np
 import pytest
 
-from gyf.evaluation.metrics import (
-    CODE_TRUNK_MASS_KG,
-    MetricAccumulator,
-    PaperProtocolPeaks,
-    ground_contact_force,
-    jerk_magnitude,
-    kinematic_acc,
-    paper_contact_force,
-)
+from gyf.sim.physics import CODE_TRUNK_MASS_KG, ground_contact_force, jerk_magnitude, kinematic_acc, paper_contact_force
+from gyf.tasks.safety import PaperProtocolPeaks, SafetyPeaks
 
 
 def test_kinematic_acc_removes_the_accelerometer_gravity():
@@ -36,40 +29,43 @@ def test_contact_force_sums_body_magnitudes():
     np.testing.assert_allclose(f, [[17.0, 0.0]])
 
 
-def test_accumulator_peaks_net_force_and_series():
-    mass = np.array([5.0, 2.0])
-    acc = MetricAccumulator(num_envs=2, num_steps=2, substeps=2, dt_s=0.01, base_mass_kg=mass)
+def test_accumulator_peaks_and_net_force():
+    acc = SafetyPeaks(num_envs=2, dt_s=0.01)
     a1 = np.array([[[0, 0, 1.0], [0, 0, 2.0]], [[0, 0, 0.0], [0, 0, 0.0]]])
     a2 = np.array([[[0, 0, 2.0], [0, 0, -6.0]], [[0, 0, 0.0], [0, 0, 1.0]]])
     contact = np.array([[1.0, 7.0], [0.0, 2.0]])
-    torque = np.zeros((2, 2, 12))
-    torque[0, 1, :2] = [3.0, 4.0]
-    acc.update(a1, contact, torque)
-    acc.update(a2, contact * 0.5, torque)
-    r = acc.result()
-    # Env 0: accelerations 1, 2, 2, -6 -> jerks (first substep skipped) 100, 0, 800.
-    np.testing.assert_allclose(r.peak_base_jerk_m_s3, [800.0, 100.0])
-    np.testing.assert_allclose(r.peak_base_acc_m_s2, [6.0, 1.0])
-    np.testing.assert_allclose(r.peak_base_net_force_n, [30.0, 2.0])
-    np.testing.assert_allclose(r.peak_contact_force_n, [7.0, 2.0])
-    np.testing.assert_allclose(r.contact_force_series_n[0], [1.0, 7.0, 0.5, 3.5])
-    np.testing.assert_allclose(r.torque_series_nm[0], [0.0, 5.0, 0.0, 5.0])
+    acc.update(a1, contact)
+    acc.update(a2, contact * 0.5)
+    r = acc.result(np.array([5.0, 2.0]))
+    # Env 0: accelerations 1, 2, 2, -6 -> jerks (the fresh first substep has none) 100, 0, 800.
+    np.testing.assert_allclose(r["peak_base_jerk_m_s3"], [800.0, 100.0])
+    np.testing.assert_allclose(r["peak_base_acc_m_s2"], [6.0, 1.0])
+    np.testing.assert_allclose(r["peak_base_net_force_n"], [30.0, 2.0])
+    np.testing.assert_allclose(r["peak_contact_force_n"], [7.0, 2.0])
+
+
+def test_a_reset_environment_starts_its_peaks_and_jerk_afresh():
+    acc = SafetyPeaks(num_envs=1, dt_s=0.01)
+    acc.update(np.array([[[0, 0, 5.0], [0, 0, 5.0]]]), np.array([[40.0, 0.0]]))
+    acc.reset(np.array([0]))
+    acc.update(np.array([[[0, 0, -1.0], [0, 0, -1.0]]]), np.array([[3.0, 0.0]]))  # no jump from 5 to -1
+    r = acc.result(np.ones(1))
+    np.testing.assert_allclose([r["peak_base_jerk_m_s3"][0], r["peak_base_acc_m_s2"][0], r["peak_contact_force_n"][0]], [0.0, 1.0, 3.0])
 
 
 def test_accumulator_names_the_body_that_bore_the_peak():
     """Two envs, 3 bodies, 2 substeps; the peak is the step's largest total, its body the largest share of it."""
-    acc = MetricAccumulator(num_envs=2, num_steps=2, substeps=2, dt_s=0.01, base_mass_kg=np.ones(2))
+    acc = SafetyPeaks(num_envs=2, dt_s=0.01)
     still = np.zeros((2, 2, 3))
     per_body = np.zeros((2, 2, 3))
     per_body[0, 1] = [1.0, 6.0, 2.0]  # env 0: total 9 on body 1
-    acc.update(still, per_body.sum(-1), np.zeros((2, 2, 12)), body_contact_n=per_body)
+    acc.update(still, per_body.sum(-1), body_contact_n=per_body)
     later = np.zeros((2, 2, 3))
     later[0, 0] = [5.0, 0.0, 3.0]  # total 8 < 9: the peak stays body 1's
     later[1, 1] = [0.0, 0.0, 4.0]  # env 1's only contact, on body 2, but not counted (inactive)
-    acc.update(still, later.sum(-1), np.zeros((2, 2, 12)), active=np.array([True, False]), body_contact_n=later)
-    r = acc.result()
-    np.testing.assert_array_equal(r.peak_contact_body, [1, -1])
-    np.testing.assert_allclose(r.peak_contact_force_n, [9.0, 0.0])
+    acc.update(still, later.sum(-1), active=np.array([True, False]), body_contact_n=later)
+    np.testing.assert_array_equal(acc.peak_body, [1, -1])
+    np.testing.assert_allclose(acc.peak_contact, [9.0, 0.0])
 
 
 def test_paper_protocol_differences_the_trunk_velocity_at_20_ms():
@@ -100,10 +96,10 @@ def test_a_5_ms_spike_between_samples_is_missed_by_the_paper_protocol_and_caught
     contact[0, 3, 4] = [0.0, 0.0, 50.0]  # a foot: never counted
     non_foot, bodies = np.array([1, 2, 3]), np.array([1, 2, 3])
     np.testing.assert_allclose(paper_contact_force(contact, non_foot), [0.0])
-    acc = MetricAccumulator(num_envs=1, num_steps=1, substeps=4, dt_s=0.005, base_mass_kg=np.ones(1))
+    acc = SafetyPeaks(num_envs=1)
     ground = contact[:, :, bodies]  # the same blow as a ground contact
-    acc.update(np.zeros((1, 4, 3)), ground_contact_force(ground), np.zeros((1, 4, 12)))
-    np.testing.assert_allclose(acc.result().peak_contact_force_n, [900.0])
+    acc.update(np.zeros((1, 4, 3)), ground_contact_force(ground))
+    np.testing.assert_allclose(acc.peak_contact, [900.0])
 
 
 def test_paper_contact_force_is_vertical_and_sums_every_non_foot_body():

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from gyf.evaluation.metrics import jerk_magnitude, kinematic_acc
+from gyf.sim.physics import jerk_magnitude, kinematic_acc
 from gyf.robot import go1_constants as c
 from gyf.robot.go1_model import PHYSICS_DT_S, SceneCfg
 from gyf.sim.batch_sim import SUBSTEPS, BatchSim, SimCfg

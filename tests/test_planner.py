@@ -10,11 +10,11 @@ import pytest
 import torch
 
 from gyf.cli import main
-from gyf.controllers.base import PDCommand
+from gyf.sim.command import PDCommand
 from gyf.errors import UserError
-from gyf.planner.data import PlannerDataCfg, collect, com_height_m, load_dataset, save_dataset
-from gyf.planner.model import CMD, PLANNER_INPUT_DIM, PREV_HEIGHT, PREV_SIGMA, PlannerNet, load_planner, planner_input
-from gyf.planner.rules import (
+from gyf.training.planner_data import PlannerDataCfg, collect, com_height_m, load_dataset, save_dataset
+from gyf.controllers.planner import CMD, PLANNER_INPUT_DIM, PREV_HEIGHT, PREV_SIGMA, PlannerNet, load_planner, planner_input
+from gyf.controllers.planner_rules import (
     FALL_ACC_M_S2,
     LOW_HEIGHT_M,
     SETTLE_STEPS,
@@ -23,7 +23,7 @@ from gyf.planner.rules import (
     reversed_in_obs,
     update_cmd,
 )
-from gyf.planner.train import PlannerTrainCfg, fit, loss_terms, outputs, split_rollouts
+from gyf.training.planner_train import PlannerTrainCfg, fit, loss_terms, outputs, split_rollouts
 from gyf.sim.randomization import RandomizationCfg
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.modes import REGULAR, Mode
@@ -291,7 +291,7 @@ TINY_FLAGS = [
 def test_train_planner_end_to_end_and_ship(tmp_path, monkeypatch, capsys):
     shipped = tmp_path / "shipped" / "planner.pt"
     shipped.parent.mkdir()
-    monkeypatch.setattr("gyf.planner.train.shipped_policy_path", lambda name: shipped.parent / f"{name}.pt")
+    monkeypatch.setattr("gyf.training.planner_train.shipped_policy_path", lambda name: shipped.parent / f"{name}.pt")
     log = tmp_path / "log"
     assert main(["train", "planner", *TINY_FLAGS, "--log-dir", str(log), "--ship"]) == 0
     out = capsys.readouterr().out

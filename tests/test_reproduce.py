@@ -25,7 +25,7 @@ from gyf.evaluation.reproduce import (
     reduction_pct,
 )
 from gyf.evaluation.suite import PAPER_TABLE_I
-from gyf.planner.model import PlannerNet, planner_record
+from gyf.controllers.planner import PlannerNet, planner_record
 from gyf.robot.go1_model import SceneCfg
 from gyf.sim.batch_sim import SUBSTEPS
 from gyf.tasks.modes import STANDING

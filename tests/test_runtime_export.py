@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from gyf.planner import rules
+from gyf.controllers import planner_rules as rules
 from gyf.runtime.manifest import MANIFEST_NAME, ManifestError, load_manifest
 from gyf.runtime.policy_runtime import GuardianPolicy, RobotState, observation, reversed_in_obs, update_cmd
 from gyf.tasks import observations as ob
@@ -114,7 +114,7 @@ def test_a_manifest_of_another_version_is_refused(tmp_path):
 def test_the_runtime_imports_neither_torch_nor_training_code():
     code = (
         "import sys; import gyf.runtime.runtime, gyf.runtime.policy_runtime, gyf.runtime.manifest, gyf.runtime.protocol; "
-        "bad = [m for m in sys.modules if m == 'torch' or m.startswith(('gyf.controllers', 'gyf.planner', 'gyf.tasks', "
+        "bad = [m for m in sys.modules if m == 'torch' or m.startswith(('gyf.controllers', 'gyf.tasks', "
         "'gyf.training', 'gyf.evaluation'))]; print(bad); sys.exit(1 if bad else 0)"
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from gyf.tasks.observations import projected_gravity
-from gyf.controllers.base import PDCommand
+from gyf.sim.command import PDCommand
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.modes import STANDING
 from gyf.tasks.scenarios import SCENARIOS, Kinematics, get_scenario, sample_rising, sample_rolling

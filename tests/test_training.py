@@ -12,7 +12,7 @@ import torch
 from gyf.controllers.policy import load_actor
 from gyf.errors import PolicyLoadError
 from gyf.runtime.export import export_onnx
-from gyf.controllers.policy import shipped_policy_path
+from gyf.policy_store import shipped_policy_path
 from gyf.tasks.modes import REGULAR, REVERSED, STANDING
 from gyf.tasks.recovery import RecoveryTask, RecoveryTaskCfg
 from gyf.tasks.scenarios import Kinematics, get_scenario, sample_near_standing

@@ -341,8 +341,8 @@ def run_train(cfg) -> None:
 
 
 def run_train_planner(cfg, command: str) -> None:
-    """``gyf train planner``: supervised training of the high-level planner (gyf/planner/train.py)."""
-    from gyf.planner.train import train_planner
+    """``gyf train planner``: supervised training of the high-level planner (gyf/training/planner_train.py)."""
+    from gyf.training.planner_train import train_planner
 
     if cfg.data is None:
         c = cfg.collect
@@ -449,7 +449,7 @@ def _learned(name: str) -> None:
 
 
 def run_export(cmd: ExportCmd) -> None:
-    from gyf.controllers.policy import shipped_policy_path
+    from gyf.policy_store import shipped_policy_path
     from gyf.runtime.export import export_onnx
 
     if cmd.guardian:
@@ -563,7 +563,8 @@ DEPLOY_TOOLS: dict[str, tuple[type, Callable[[Any], None]]] = {
 def run_ship(cmd: ShipCmd) -> None:
     import torch
 
-    from gyf.controllers.policy import load_actor, policy_file_from_checkpoint, shipped_policy_path
+    from gyf.controllers.policy import load_actor, policy_file_from_checkpoint
+    from gyf.policy_store import shipped_policy_path
 
     _learned(cmd.controller)
     load_actor(cmd.checkpoint)  # validates existence and shapes
@@ -723,7 +724,7 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         if name == "train":
             if rest and rest[0] == "planner":
-                from gyf.planner.train import PlannerTrainCfg
+                from gyf.training.planner_train import PlannerTrainCfg
 
                 run_train_planner(_parse("train planner", PlannerTrainCfg, rest[1:]), "gyf train " + shlex.join(rest))
                 return 0

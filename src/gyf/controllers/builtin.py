@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from gyf.controllers.base import PDCommand
+from gyf.sim.command import PDCommand
 from gyf.robot import go1_constants as c
 from gyf.tasks.modes import NOMINAL, Mode
 from gyf.tasks.observations import JOINT_POS, OBS_DIM

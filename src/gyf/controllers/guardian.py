@@ -5,15 +5,15 @@ height estimate and its own previous choice, and the controller it ranks highest
 drives the robot: any working policy (skill 0), the transition controller (1) or the
 recovery controller (2).
 
-The command follows the data-collection rule (``gyf.planner.rules.update_cmd``): 0 while
+The command follows the data-collection rule (``gyf.controllers.planner_rules.update_cmd``): 0 while
 working; 1 once the planner chose the transition controller and its own height estimate
 is below ``LOW_HEIGHT_M``; 2 once, after that, the observation shows the reversed mode for
 ``SETTLE_STEPS`` steps (``reversed_in_obs``: the planner is never trained to pick recovery
 with cmd < 2, so its own choice cannot be what raises cmd to 2). ``reset(ids)`` returns
 those environments to cmd 0 and the working policy: the command to resume work after a fall.
 
-The Guardian decides from a rollout's first step, so ``drives_from_start`` tells the
-evaluation not to put a working-policy stand-in in front of it.
+The Guardian decides from a rollout's first step: the evaluation puts no working-policy
+stand-in in front of it (``controllers/handover.py``).
 """
 
 from __future__ import annotations
@@ -22,9 +22,10 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from gyf.controllers.base import Controller, PDCommand, mix_commands
-from gyf.planner.model import planner_input
-from gyf.planner.rules import INITIAL_HEIGHT_M, SETTLE_STEPS, Skill, reversed_in_obs, update_cmd
+from gyf.controllers.base import Controller
+from gyf.sim.command import PDCommand, mix_commands
+from gyf.controllers.planner import planner_input
+from gyf.controllers.planner_rules import INITIAL_HEIGHT_M, SETTLE_STEPS, Skill, reversed_in_obs, update_cmd
 
 # A planner maps inputs (n, 145) to skill logits (n, 3) and a CoM height estimate (n,) m.
 PlannerFn = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
@@ -55,8 +56,6 @@ class Guardian:
     the first step the planner chooses recovery after it has chosen the transition controller:
     turning over after a fall is not part of the fall.
     """
-
-    drives_from_start = True
 
     def __init__(
         self, num_envs: int, planner: PlannerFn, working: Controller, transition: Controller, recovery: Controller,

@@ -7,15 +7,15 @@ policies live in ``gyf/policies/<name>.pt``.
 
 from __future__ import annotations
 
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
 import torch
 from torch import nn
 
-from gyf.controllers.base import PDCommand
+from gyf.sim.command import PDCommand
 from gyf.errors import PolicyLoadError
+from gyf.policy_store import read_torch_file
 from gyf.tasks.actions import joint_target_map
 from gyf.tasks.observations import OBS_HISTORY_DIM
 
@@ -63,20 +63,6 @@ def policy_file_from_checkpoint(checkpoint: dict, command: str) -> dict:
         "wall_s": checkpoint["wall_s"],
         "command": command,
     }
-
-
-def shipped_policy_path(name: str) -> Path:
-    return Path(str(resources.files("gyf") / "policies" / f"{name}.pt"))
-
-
-def read_torch_file(path: Path, kind: str):
-    """The object saved in a torch file; a missing or unreadable one is one ``PolicyLoadError`` line."""
-    if not path.is_file():
-        raise PolicyLoadError(f"{kind} file {str(path)!r} not found")
-    try:
-        return torch.load(path, weights_only=False, map_location="cpu")
-    except Exception as e:  # noqa: BLE001 - any unreadable file is reported the same way
-        raise PolicyLoadError(f"cannot read {kind} file {str(path)!r}: {e}") from None
 
 
 def load_actor(path: Path) -> tuple[ActorNet, dict]:

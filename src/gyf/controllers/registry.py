@@ -9,8 +9,9 @@ from typing import Callable, Mapping
 from gyf.controllers.base import Controller
 from gyf.controllers.builtin import CODE_DAMPING_KD, DampingController, HoldController
 from gyf.controllers.guardian import Guardian
-from gyf.controllers.policy import PolicyController, shipped_policy_path
-from gyf.planner.model import load_planner
+from gyf.controllers.policy import PolicyController
+from gyf.policy_store import shipped_policy_path
+from gyf.controllers.planner import load_planner
 from gyf.tasks.modes import Mode
 
 BUILTIN: dict[str, Callable[[int], Controller]] = {

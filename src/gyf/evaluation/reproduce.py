@@ -40,8 +40,9 @@ import numpy as np
 import torch
 from rich.progress import Progress
 
-from gyf.controllers.policy import shipped_policy_path
-from gyf.controllers.registry import GUARDIANS, policies_used
+from gyf.policy_store import shipped_policy_path
+from gyf.controllers.handover import needs_stand_in
+from gyf.controllers.registry import policies_used
 from gyf.errors import UserError
 from gyf.evaluation import plots
 from gyf.evaluation.runner import EvalResult, rollout_progress, run_rollouts
@@ -294,7 +295,7 @@ class Cell:
     @property
     def policies(self) -> tuple[str, ...]:
         """Policy files the cell loads: the controller's, and the working stand-in's before a handover."""
-        stand_in = self.scenario.handover != "start" and self.controller not in GUARDIANS
+        stand_in = needs_stand_in(self.controller, self.scenario.handover)
         return tuple(sorted({*policies_used(self.controller), *(policies_used("standing") if stand_in else ())}))
 
     def dir(self, out: Path) -> Path:

@@ -9,9 +9,8 @@ control rate (``RolloutStates``), for phase planes; off by default, it costs
 the normal path nothing.
 
 Before a scenario's handover the working policy drives (``working``, by default
-the shipped standing policy), unless the controller under test says
-``drives_from_start = True`` (the Guardian, which wraps its own working policy);
-the metrics count from the handover on.
+the shipped standing policy), except for a guardian, which runs its own working policy
+(``controllers/handover.py``); the metrics count from the handover on.
 """
 
 from __future__ import annotations
@@ -28,19 +27,19 @@ from typing import Mapping
 import numpy as np
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-from gyf.controllers.base import Controller, FallAware, mix_commands
+from gyf.controllers.base import FallAware
+from gyf.controllers.handover import HandoverController, needs_stand_in
 from gyf.controllers.registry import make_controller
-from gyf.evaluation.metrics import MetricAccumulator, PaperProtocolPeaks, kinematic_acc, paper_contact_force
 from gyf.robot.go1_model import PHYSICS_DT_S, SENSED_BODIES
 from gyf.sim.arrays import vec_norm
 from gyf.sim.batch_sim import CONTROL_DT_S, SUBSTEPS
+from gyf.sim.physics import kinematic_acc, paper_contact_force
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.modes import MODE_NAMES, Mode
+from gyf.tasks.safety import METRIC_KEYS, PaperProtocolPeaks, SafetyPeaks
 from gyf.tasks.scenarios import Scenario, get_scenario
 
 STANDUP_WITHIN_S = 2.0  # standing_success: standing by then, and still standing at the end
-
-METRIC_KEYS = ("peak_contact_force_n", "peak_base_jerk_m_s3", "peak_base_net_force_n", "peak_base_acc_m_s2")
 
 
 @dataclass(frozen=True)
@@ -67,11 +66,6 @@ class EvalResult:
     peak_contact_body: np.ndarray  # (N,) index into SENSED_BODIES bearing the peak contact, -1: none
     wall_s: float
     states: RolloutStates | None = None  # with record_states only
-
-
-def needs_working_stand_in(ctrl: Controller, handover: str) -> bool:
-    """Whether a working policy drives for ``ctrl`` until the scenario's handover."""
-    return handover != "start" and not getattr(ctrl, "drives_from_start", False)
 
 
 def rollout_progress(show: bool) -> Progress:
@@ -113,7 +107,8 @@ def run_rollouts(
     cfg = dataclasses.replace(env_cfg, num_envs=batch)
     env = FallEnv(sc, cfg, seed)
     ctrl = make_controller(controller, batch, checkpoint, policies)
-    working_ctrl = make_controller(working, batch, policies=policies) if needs_working_stand_in(ctrl, sc.handover) else None
+    stand_in = needs_stand_in(controller, sc.handover)
+    driver = HandoverController(ctrl, make_controller(working, batch, policies=policies), lambda: env.active) if stand_in else ctrl
     steps = env.horizon_steps
     standup_steps = int(round(STANDUP_WITHIN_S / CONTROL_DT_S))
     stood_up = np.zeros(rollouts, dtype=bool)
@@ -137,10 +132,9 @@ def run_rollouts(
             k = min(batch, rollouts - start)
             sl = slice(start, start + k)
             obs = env.reset()
-            ctrl.reset(np.arange(batch))
-            if working_ctrl is not None:
-                working_ctrl.reset(np.arange(batch))
-            acc = MetricAccumulator(batch, steps, SUBSTEPS, PHYSICS_DT_S, env.sim.body_mass[:, env.sim.trunk_id].copy())
+            driver.reset(np.arange(batch))
+            trunk_mass = env.sim.body_mass[:, env.sim.trunk_id].copy()
+            safety = SafetyPeaks(batch)
             paper = PaperProtocolPeaks(env.sim.qvel[:, 2], CONTROL_DT_S)
             bad = np.zeros(batch, dtype=bool)
             standing_by = np.zeros(batch, dtype=bool)
@@ -150,18 +144,20 @@ def run_rollouts(
             for step in range(steps):
                 if sc.disturbance != "none" and step == env.disturbance_step:
                     standing_at_disturbance[sl] = (env.modes() == Mode.STANDING)[:k]
-                cmd = ctrl.act(obs)
+                cmd = driver.act(obs)
                 # The paper reports peaks "when falling": a controller that knows when the fall is
                 # over (a guardian choosing recovery) ends the peaks there.
                 if isinstance(ctrl, FallAware):
                     falling = ~ctrl.fall_over()
-                if working_ctrl is not None and not env.active.all():
-                    cmd = mix_commands(env.active, cmd, working_ctrl.act(obs))
                 out = env.step(cmd)
                 r = out.record
                 body_contact = vec_norm(r.ground_contact_w)  # (n, S, B)
                 counted = (out.active | env.active) & falling  # from the handover step on (the ball's first contact)
-                acc.update(kinematic_acc(r.base_acc_w), body_contact.sum(axis=-1), r.torque, counted, body_contact)
+                ground = body_contact.sum(axis=-1)  # (n, S)
+                safety.update(kinematic_acc(r.base_acc_w), ground, counted, body_contact)
+                span = slice(step * SUBSTEPS, (step + 1) * SUBSTEPS)
+                contact[sl, span] = ground[:k]
+                torque[sl, span] = vec_norm(r.torque[:k])
                 paper.update(env.sim.qvel[:, 2], paper_contact_force(r.contact_w, env.sim.non_foot_body_ids), counted)
                 bad |= out.unstable
                 obs = out.obs_history
@@ -169,26 +165,21 @@ def run_rollouts(
                     qpos_all[sl, step + 1], ball_all[sl, step + 1] = env.sim.qpos[:k, :19], ~env.ball_gone[:k]
                 if step < standup_steps:
                     standing_by |= env.modes() == Mode.STANDING
-            res = acc.result()
             ok = ~bad[:k]
-            paper_res = paper.result()
+            res, paper_res = safety.result(trunk_mass), paper.result()
             for key in METRIC_KEYS:
-                vals = getattr(res, key)[:k].copy()
-                vals[~ok] = np.nan
-                peaks[key][sl] = vals
+                peaks[key][sl] = np.where(ok, res[key][:k], np.nan)
                 paper_peaks[key][sl] = np.where(ok, paper_res[key][:k], np.nan)
             final_mode[sl] = np.where(ok, env.modes()[:k], Mode.NONE)
-            peak_body[sl] = res.peak_contact_body[:k]
+            peak_body[sl] = safety.peak_body[:k]
             stood_up[sl] = standing_by[:k]
             unstable_all[sl] = bad[:k]
-            contact[sl] = res.contact_force_series_n[:k]
-            torque[sl] = res.torque_series_nm[:k]
             progress.update(task, advance=k)
     wall = time.perf_counter() - t0
     summary = _summarize(controller, scenario, rollouts, seed, peaks, final_mode, unstable_all, wall)
     summary["paper_protocol"] = _mean_std(paper_peaks, ~unstable_all)
     summary["peak_contact_body_fraction"] = peak_body_fractions(peak_body[~unstable_all])
-    if working_ctrl is not None:
+    if stand_in:
         summary["working_policy"] = working
     if sc.disturbance != "none":
         ok = ~unstable_all

@@ -9,9 +9,8 @@ import imageio.v2 as imageio
 import mujoco
 import numpy as np
 
-from gyf.controllers.base import mix_commands
+from gyf.controllers.handover import HandoverController, needs_stand_in
 from gyf.controllers.registry import make_controller
-from gyf.evaluation.runner import needs_working_stand_in
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.scenarios import get_scenario
 from gyf.sim.batch_sim import CONTROL_DT_S
@@ -36,18 +35,15 @@ def render_rollout(
     cfg = dataclasses.replace(env_cfg, num_envs=1, nthread=1)
     env = FallEnv(get_scenario(scenario), cfg, seed)
     ctrl = make_controller(controller, 1, checkpoint)
-    sc = get_scenario(scenario)
-    working_ctrl = make_controller(working, 1) if needs_working_stand_in(ctrl, sc.handover) else None
+    if needs_stand_in(controller, env.scenario.handover):
+        ctrl = HandoverController(ctrl, make_controller(working, 1), lambda: env.active)
     obs = env.reset()
     model = env.sim.batch.get_model(0)
     data = mujoco.MjData(model)
     frames = []
     with mujoco.Renderer(model, height=height, width=width) as renderer:
         for _ in range(env.horizon_steps):
-            cmd = ctrl.act(obs)
-            if working_ctrl is not None:
-                cmd = mix_commands(env.active, cmd, working_ctrl.act(obs))
-            obs = env.step(cmd).obs_history
+            obs = env.step(ctrl.act(obs)).obs_history
             env.sim.batch.get_data(0, data)
             mujoco.mj_forward(model, data)
             renderer.update_scene(data, camera="track")

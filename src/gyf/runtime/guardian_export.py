@@ -22,12 +22,13 @@ import numpy as np
 import torch
 
 import gyf
-from gyf.controllers.policy import load_actor, policy_action_space, shipped_policy_path
+from gyf.controllers.policy import load_actor, policy_action_space
+from gyf.policy_store import shipped_policy_path
 from gyf.controllers.registry import GUARDIANS, LEARNED, make_controller
 from gyf.controllers.guardian import FRESH_HEIGHT_PASSES
 from gyf.errors import UserError
-from gyf.planner import rules
-from gyf.planner.model import CMD, PLANNER_INPUT_DIM, PREV_HEIGHT, PREV_SIGMA, load_planner
+from gyf.controllers import planner_rules as rules
+from gyf.controllers.planner import CMD, PLANNER_INPUT_DIM, PREV_HEIGHT, PREV_SIGMA, load_planner
 from gyf.robot import go1_constants as c
 from gyf.runtime.export import JointTargetPolicy
 from gyf.runtime.manifest import SKILLS, sha256_file, write_manifest

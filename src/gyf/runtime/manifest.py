@@ -69,7 +69,7 @@ class PlannerSpec:
 
 @dataclass(frozen=True)
 class Rules:
-    """``gyf.planner.rules``: update_cmd's height threshold, SETTLE_STEPS and reversed_in_obs's tests."""
+    """``gyf.controllers.planner_rules``: update_cmd's height threshold, SETTLE_STEPS and reversed_in_obs's tests."""
 
     low_height_m: float
     settle_steps: int

@@ -75,7 +75,7 @@ def observation(state: RobotState, last_action: np.ndarray, m: Manifest, contact
 
 
 def update_cmd(cmd: int, prev_skill: int, prev_height_m: float, reversed_settled: bool, r: Rules) -> int:
-    """``gyf.planner.rules.update_cmd`` for one robot: 0 -> 1 after the transition controller below the low
+    """``gyf.controllers.planner_rules.update_cmd`` for one robot: 0 -> 1 after the transition controller below the low
     height, 1 -> 2 once the reversed mode has settled; never back."""
     if cmd == 0 and prev_skill == TRANSITION and prev_height_m < r.low_height_m:
         cmd = 1
@@ -85,7 +85,7 @@ def update_cmd(cmd: int, prev_skill: int, prev_height_m: float, reversed_settled
 
 
 def reversed_in_obs(o: np.ndarray, m: Manifest) -> bool:
-    """``gyf.planner.rules.reversed_in_obs`` on o_k (46,): back down, four feet in contact, body rate low."""
+    """``gyf.controllers.planner_rules.reversed_in_obs`` on o_k (46,): back down, four feet in contact, body rate low."""
     r, lay = m.rules, m.obs
     return bool(
         o[lay.part("gravity")][2] > r.reversed_gz_min

@@ -12,7 +12,7 @@ at once). Each rollout starts as the evaluation's does (the scenario's start, ra
 observation-noise equivalents on the sensors, the ball and its removal); the robot holds the
 start's pose, re-sending its first state, until the runtime's first command, then runs
 ``horizon`` seconds and starts the next. The metrics are the evaluation's
-(``MetricAccumulator`` over the ground-contact sensors), counted from the handover until the
+(``SafetyPeaks`` over the ground-contact sensors), counted from the handover until the
 runtime flags the fall over. Results go to ``--out``: rollouts.csv and summary.json.
 """
 
@@ -30,17 +30,17 @@ from pathlib import Path
 
 import numpy as np
 
-from gyf.evaluation.metrics import MetricAccumulator, kinematic_acc
-from gyf.evaluation.runner import METRIC_KEYS
 from gyf.robot import go1_constants as c
 from gyf.robot.go1_model import PHYSICS_DT_S, SENSED_BODIES
 from gyf.runtime.policy_runtime import RobotState
 from gyf.runtime.protocol import SeqFilter, decode_cmd, encode_state
 from gyf.sim.arrays import vec_norm
 from gyf.sim.batch_sim import CONTROL_DT_S, SUBSTEPS, BatchSim, SimCfg
+from gyf.sim.physics import kinematic_acc
 from gyf.sim.randomization import RandomizationCfg, apply_randomization
 from gyf.tasks.fall_env import BALL_TIMEOUT_S
 from gyf.tasks.observations import NoiseCfg, quat_rotate_inverse
+from gyf.tasks.safety import METRIC_KEYS, SafetyPeaks
 from gyf.tasks.scenarios import Kinematics, ball_launch, get_scenario, horizontal_dirs
 
 ACTION_DELAY_S = 0.02  # [PAPER] the evaluation's action delay
@@ -113,9 +113,8 @@ class SimGo1:
         v = self.sim.ball_qvel_adr if self.sim.has_ball else 0
         self.ball_gone = not (self.sim.has_ball and np.any(st.qvel[0, v : v + 3] != 0.0))
         self.unstable = False
-        self.acc = MetricAccumulator(1, self.horizon_steps, SUBSTEPS, PHYSICS_DT_S,
-                                     self.sim.body_mass[:, self.sim.trunk_id].copy())
-        self._buf = {k: [] for k in ("acc", "contact", "body", "torque", "ball")}
+        self.acc = SafetyPeaks(1)
+        self._buf = {k: [] for k in ("acc", "body", "ball")}
         self.foot_force = np.zeros(4)
         self.acc_w = np.zeros(3)
 
@@ -135,9 +134,7 @@ class SimGo1:
         # Kp/Kd of the command scale this robot's (randomized) nominal gains; BatchSim keeps them as model params.
         kp = self.sim.kp[0] * self.kp_cmd / c.KP_DEFAULT
         kd = self.sim.kd[0] * self.kd_cmd / c.KD_DEFAULT
-        self.sim._gain[0, :, 0] = kp
-        self.sim._bias[0, :, 1] = -kp
-        self.sim._bias[0, :, 2] = -kd
+        self.sim.set_gains(_IDS, kp[None], kd[None])
 
     def step(self) -> None:
         """One physics substep with the command due now; every SUBSTEPS the evaluation's per-step bookkeeping."""
@@ -151,14 +148,13 @@ class SimGo1:
         self._ctrl[0, 0] = self.q_target
         s = self.sim
         warn0 = s.batch.warning[0, :, 1].sum()
-        out = s.batch.rollout(1, control=self._ctrl, record=("sensordata", "cfrc_ext", "actuator_force"))
+        out = s.batch.rollout(1, control=self._ctrl, record=("sensordata", "cfrc_ext"))
         self.tick += 1
         sensed = out["sensordata"].reshape(1, 1, 2, len(SENSED_BODIES), 3)
         b = self._buf
         b["acc"].append(sensed[:, :, 0, 0])
         self.acc_w = sensed[0, 0, 0, 0]
         b["body"].append(vec_norm(sensed[:, :, 1]))
-        b["torque"].append(out["actuator_force"])
         cf = out["cfrc_ext"][0, 0]
         self.foot_force = vec_norm(cf[self.foot_ids, 3:6])
         if s.has_ball:
@@ -172,15 +168,13 @@ class SimGo1:
         b = self._buf
         acc = np.concatenate(b["acc"], axis=1)
         body = np.concatenate(b["body"], axis=1)
-        torque = np.concatenate(b["torque"], axis=1)
         was_active = self.active
         self.step_count += 1
         if self.sc.disturbance != "none" and self.step_count == self.disturbance_step:
             self._disturb()
         if self.sim.has_ball:
             self._update_ball(any(b["ball"]))
-        self.acc.update(kinematic_acc(acc), body.sum(axis=-1), torque,
-                        np.array([(was_active or self.active) and self.falling]), body)
+        self.acc.update(kinematic_acc(acc), body.sum(axis=-1), np.array([(was_active or self.active) and self.falling]), body)
         for v in b.values():
             v.clear()
 
@@ -222,8 +216,8 @@ class SimGo1:
         return RobotState(quat, gyro, q, dq, self.foot_force.copy(), tick_ms, episode, done=False), accel_b
 
     def result(self) -> dict[str, float]:
-        r = self.acc.result()
-        return {k: float(getattr(r, k)[0]) for k in METRIC_KEYS}
+        r = self.acc.result(self.sim.body_mass[:, self.sim.trunk_id])
+        return {k: float(r[k][0]) for k in METRIC_KEYS}
 
 
 def _summary(rows: list[dict], cfg: SimRobotCfg, wall_s: float, max_lag_s: float) -> dict:

@@ -194,10 +194,13 @@ class BatchSim:
 
     # --- gains ----------------------------------------------------------------
     def _apply_gains(self, ids: np.ndarray, kp_scale: np.ndarray, kd_scale: np.ndarray) -> None:
-        kp = self.kp[ids] * kp_scale[:, None]
+        self.set_gains(ids, self.kp[ids] * kp_scale[:, None], self.kd[ids] * kd_scale[:, None])
+
+    def set_gains(self, ids: np.ndarray, kp: np.ndarray, kd: np.ndarray) -> None:
+        """PD gains kp, kd (k, 12) of simulations ``ids`` in the engine until the next control step sets them."""
         self._gain[ids, :, 0] = kp
         self._bias[ids, :, 1] = -kp
-        self._bias[ids, :, 2] = -self.kd[ids] * kd_scale[:, None]
+        self._bias[ids, :, 2] = -kd
 
     # --- stepping ---------------------------------------------------------------
     def step(self, action: np.ndarray, kp_scale: np.ndarray | None = None, kd_scale: np.ndarray | None = None) -> StepRecord:

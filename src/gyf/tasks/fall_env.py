@@ -10,10 +10,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gyf.controllers.base import PDCommand
 from gyf.robot.go1_model import IMPRATIO
 from gyf.sim.arrays import vec_norm
 from gyf.sim.batch_sim import CONTROL_DT_S, BatchSim, Jacobian, SimCfg, StepRecord
+from gyf.sim.command import PDCommand
 from gyf.sim.randomization import RandomizationCfg, apply_randomization
 from gyf.tasks.modes import classify_modes
 from gyf.tasks.observations import (

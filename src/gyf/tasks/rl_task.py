@@ -14,17 +14,17 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from gyf.controllers.base import PDCommand
-from gyf.evaluation.metrics import ground_contact_force, jerk_magnitude, kinematic_acc
 from gyf.robot.go1_model import PHYSICS_DT_S
-from gyf.sim.arrays import vec_norm
 from gyf.sim.batch_sim import CONTROL_DT_S, Jacobian
+from gyf.sim.command import PDCommand
+from gyf.sim.physics import ground_contact_force, kinematic_acc
 from gyf.sim.randomization import RandomizationCfg
 from gyf.tasks.actions import NUM_ACTIONS, ActionSpace, joint_target_map
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.modes import MODE_NAMES, Mode, NominalState
 from gyf.tasks.observations import OBS_HISTORY_DIM, NoiseCfg, projected_gravity
 from gyf.tasks.rewards import TERMS, RewardContext
+from gyf.tasks.safety import SafetyPeaks
 from gyf.tasks.scenarios import get_scenario
 
 PRIVILEGED_DIM = 16
@@ -101,10 +101,7 @@ class RLTask:
         self._prev_net_force_z = np.zeros((self.n, len(sim.sensed_body_ids)))
         self._prev_step_acc_z = np.zeros((self.n, len(sim.sensed_body_ids)))
         self._fresh = np.ones(self.n, dtype=bool)
-        self._peak_contact = np.zeros(self.n)
-        self._peak_jerk = np.zeros(self.n)
-        self._peak_acc = np.zeros(self.n)
-        self._prev_acc = np.zeros((self.n, 3))
+        self._safety = SafetyPeaks(self.n)  # the evaluation's peaks over each episode, for the logs
         self.obs = np.zeros((self.n, self.num_obs))
         self._last_contact_z = np.zeros(self.n)
         self._last_foot_z = np.zeros((self.n, 4))
@@ -129,9 +126,7 @@ class RLTask:
 
     def _begin(self, ids: np.ndarray) -> None:
         self._fresh[ids] = True
-        self._peak_contact[ids] = 0.0
-        self._peak_jerk[ids] = 0.0
-        self._peak_acc[ids] = 0.0
+        self._safety.reset(ids)
         self._last_contact_z[ids] = 0.0
         self._last_foot_z[ids] = 0.0
         self.episode_step[ids] = 0
@@ -169,7 +164,7 @@ class RLTask:
         # The trunk's kinematic acceleration (n, S, 3), and the substep before it (n, 3): a fresh
         # episode's own first substep, so that it has no jerk (rewards and logged peaks alike).
         base_acc = kinematic_acc(rec.base_acc_w)
-        prev_base_acc = np.where(self._fresh[:, None], base_acc[:, 0], self._prev_acc)
+        prev_base_acc = self._safety.previous_acc(base_acc)
         step_acc_z = kinematic_acc(acc)[..., 2].mean(axis=1)  # (n, B): the 20 ms velocity difference
         prev_step_acc_z = np.where(self._fresh[:, None], step_acc_z, self._prev_step_acc_z)
         ctx = RewardContext(
@@ -213,7 +208,8 @@ class RLTask:
         self._prev_step_acc_z = step_acc_z
         self._last_contact_z = np.where(stable, np.abs(rec.contact_w[:, -1, sim.non_foot_body_ids, 2]).sum(axis=-1), 0.0)
         self._last_foot_z = np.where(stable[:, None], rec.contact_w[:, -1, sim.foot_body_ids, 2], 0.0)
-        self._track_safety(rec, stable, base_acc, prev_base_acc)
+        self._safety.update(base_acc, ground_contact_force(rec.ground_contact_w), stable)
+        self._fresh[:] = False
 
         self.episode_step += 1
         ended = self.episode_step >= self.max_episode_length
@@ -235,21 +231,12 @@ class RLTask:
         self.obs = env.history.flat() if done.any() else out.obs_history
         return TaskStep(self.obs, self.privileged(), reward, done, time_out, log)
 
-    def _track_safety(self, rec, stable: np.ndarray, base_acc: np.ndarray, prev_base_acc: np.ndarray) -> None:
-        """Running peaks of the evaluation's safety metrics over each episode."""
-        jerk = jerk_magnitude(base_acc, prev_base_acc, PHYSICS_DT_S)
-        self._prev_acc = base_acc[:, -1]
-        self._fresh[:] = False
-        np.maximum(self._peak_jerk, np.where(stable, jerk.max(axis=1), 0.0), out=self._peak_jerk)
-        np.maximum(self._peak_acc, np.where(stable, vec_norm(base_acc).max(axis=1), 0.0), out=self._peak_acc)
-        contact = ground_contact_force(rec.ground_contact_w)
-        np.maximum(self._peak_contact, np.where(stable, contact.max(axis=1), 0.0), out=self._peak_contact)
-
     def _episode_log(self, ids: np.ndarray, modes: np.ndarray, trunk_mass: np.ndarray) -> dict[str, float]:
         log = {"Episode/success_fraction": float(np.isin(modes, self.goal_modes).mean())}
         for m in LOGGED_MODES:
             log[f"Episode/{MODE_NAMES[m]}_fraction"] = float((modes == m).mean())
-        log["Episode/peak_contact_force_n"] = float(self._peak_contact[ids].mean())
-        log["Episode/peak_base_jerk_m_s3"] = float(self._peak_jerk[ids].mean())
-        log["Episode/peak_base_net_force_n"] = float((self._peak_acc[ids] * trunk_mass).mean())
+        s = self._safety
+        log["Episode/peak_contact_force_n"] = float(s.peak_contact[ids].mean())
+        log["Episode/peak_base_jerk_m_s3"] = float(s.peak_jerk[ids].mean())
+        log["Episode/peak_base_net_force_n"] = float((s.peak_acc[ids] * trunk_mass).mean())
         return log

@@ -3,7 +3,7 @@
 Each rollout starts near the regular mode (scenario ``planner``) with cmd = 0 and the
 working policy as target, which stands the robot up; after ``working_s`` a 10 kg ball at
 1-5 m/s strikes it in a share ``ball_probability`` of the rollouts. The labels follow
-``gyf.planner.rules.LabelStateMachine``, and at every step the controller the target names
+``gyf.controllers.planner_rules.LabelStateMachine``, and at every step the controller the target names
 drives, so the working policy never runs once the robot falls. A rollout ends once, after
 a fall, it has settled in the regular mode, or after ``working_s + horizon_s``. Rollouts
 whose simulation goes unstable are dropped (and counted).
@@ -34,8 +34,8 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from gyf.controllers.guardian import dispatch
 from gyf.controllers.registry import make_controller
 from gyf.errors import UserError
-from gyf.evaluation.metrics import kinematic_acc
-from gyf.planner.rules import NUM_SKILLS, LabelStateMachine, Skill
+from gyf.sim.physics import kinematic_acc
+from gyf.controllers.planner_rules import NUM_SKILLS, LabelStateMachine, Skill
 from gyf.sim.arrays import vec_norm
 from gyf.sim.batch_sim import CONTROL_DT_S, BatchSim
 from gyf.sim.randomization import RandomizationCfg

@@ -1,0 +1,45 @@
+"""The working-policy stand-in: who drives a scenario before its handover.
+
+Before a scenario's handover (the ball's first contact) the working policy drives, and from it
+on the controller under test. A guardian runs its own working policy from the first step and
+needs no stand-in. Evaluation, ``gyf render`` and the report all decide it here.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from gyf.controllers.base import Controller
+from gyf.controllers.registry import GUARDIANS
+from gyf.sim.command import PDCommand, mix_commands
+
+
+def needs_stand_in(controller: str, handover: str) -> bool:
+    """Whether the working policy drives for controller ``controller`` until a ``handover`` scenario's handover."""
+    return handover != "start" and controller not in GUARDIANS
+
+
+class HandoverController:
+    """The working policy until ``handed_over()`` (n,) says so per environment, then the controller under test.
+
+    The controller under test acts every step, so that any state it keeps is current at the handover.
+    """
+
+    def __init__(self, under_test: Controller, working: Controller, handed_over: Callable[[], np.ndarray]):
+        self.name = under_test.name
+        self.under_test = under_test
+        self.working = working
+        self.handed_over = handed_over
+
+    def reset(self, ids: np.ndarray) -> None:
+        self.under_test.reset(ids)
+        self.working.reset(ids)
+
+    def act(self, obs_history: np.ndarray) -> PDCommand:
+        cmd = self.under_test.act(obs_history)
+        active = self.handed_over()
+        if active.all():
+            return cmd
+        return mix_commands(active, cmd, self.working.act(obs_history))

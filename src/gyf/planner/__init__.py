@@ -1,1 +1,0 @@
-"""The high-level planner: labelling rules, data collection, network and supervised training."""
