@@ -20,7 +20,7 @@ from gyf.tasks.standing import StandingTask, StandingTaskCfg
 from gyf.robot import go1_constants as c
 from gyf.tasks.actions import ACTION_DEFAULT_RAD, ACTION_SCALE_RAD, action_to_joint_targets
 from gyf.tasks.transition import TransitionTask, TransitionTaskCfg
-from gyf.training.config import RecoveryTrainCfg, TrainCfg
+from gyf.training.config import TRAIN_CFGS, TrainCfg
 from gyf.training.trainer import build, init_weights, train
 
 TINY = TrainCfg(task=TransitionTaskCfg(num_envs=8, episode_s=0.2), num_steps_per_env=6, max_iterations=2)
@@ -155,7 +155,7 @@ def test_sigterm_saves_a_checkpoint_and_exits_cleanly(tmp_path):
 
 def test_init_from_copies_the_weights_restarts_the_count_and_resets_the_std(trained, tmp_path):
     _, report = trained
-    cfg = RecoveryTrainCfg(
+    cfg = TRAIN_CFGS["recovery"](
         task=RecoveryTaskCfg(num_envs=8, episode_s=0.2), num_steps_per_env=6, max_iterations=1,
         log_dir=tmp_path, init_from=report.checkpoint, init_std=0.35,
     )

@@ -301,7 +301,10 @@ def run_bench(cmd: BenchCmd) -> None:
     print(f"throughput ratio env/raw: {r.ratio:.2f}")
 
 
-TRAIN_TASKS = ("transition", "transition_code", "standing", "recovery")
+def _train_tasks() -> tuple[str, ...]:
+    from gyf.tasks.registry import TASKS
+
+    return tuple(TASKS)
 
 
 def run_train(cfg) -> None:
@@ -690,7 +693,7 @@ def _usage() -> str:
     lines = ["usage: gyf {" + ",".join(COMMANDS) + "} [--config FILE] [options]", ""]
     for name, (cls, _) in COMMANDS.items():
         lines.append(f"  {name:8s} {(cls.__doc__ or '').strip()}")
-    lines.append(f"  {'train':8s} PPO training of a task: gyf train {{{','.join(TRAIN_TASKS)}}} [--resume CKPT] [options]")
+    lines.append(f"  {'train':8s} PPO training of a task: gyf train {{{','.join(_train_tasks())}}} [--resume CKPT] [options]")
     lines.append(f"  {'':8s} supervised training of the planner: gyf train planner [--data FILE] [--ship] [options]")
     lines.append(f"  {'reproduce':8s} the paper's tables and figures (resumable): gyf reproduce --rollouts N --out DIR")
     lines.append("\nRun 'gyf COMMAND --help' for a command's options.")
@@ -728,9 +731,9 @@ def main(argv: list[str] | None = None) -> int:
 
                 run_train_planner(_parse("train planner", PlannerTrainCfg, rest[1:]), "gyf train " + shlex.join(rest))
                 return 0
-            if not rest or rest[0] not in TRAIN_TASKS:
+            if not rest or rest[0] not in _train_tasks():
                 got = rest[0] if rest else "nothing"
-                raise UserError(f"train needs a task ({', '.join((*TRAIN_TASKS, 'planner'))}), got {got!r}")
+                raise UserError(f"train needs a task ({', '.join((*_train_tasks(), 'planner'))}), got {got!r}")
             cls, default, argv_rest = _train_default(rest[0], rest[1:])
             run_train(_parse(f"train {rest[0]}", cls, argv_rest, default))
             return 0

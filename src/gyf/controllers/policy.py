@@ -16,10 +16,9 @@ from torch import nn
 from gyf.sim.command import PDCommand
 from gyf.errors import PolicyLoadError
 from gyf.policy_store import read_torch_file
-from gyf.tasks.actions import joint_target_map
+from gyf.tasks.actions import NUM_ACTIONS, joint_target_map
 from gyf.tasks.observations import OBS_HISTORY_DIM
 
-NUM_ACTIONS = 12
 NORMALIZER_EPS = 1e-2  # rsl-rl EmpiricalNormalization: (x - mean) / (std + eps)
 
 

@@ -13,6 +13,7 @@ from gyf.controllers.policy import PolicyController
 from gyf.policy_store import shipped_policy_path
 from gyf.controllers.planner import load_planner
 from gyf.tasks.modes import Mode
+from gyf.tasks.registry import SHIPPED_POLICIES
 
 BUILTIN: dict[str, Callable[[int], Controller]] = {
     "damping": DampingController,
@@ -21,10 +22,8 @@ BUILTIN: dict[str, Callable[[int], Controller]] = {
     "hold-regular": lambda n: HoldController(n, Mode.REGULAR),
     "hold-reversed": lambda n: HoldController(n, Mode.REVERSED),
 }
-# Learned controllers (each policy file records its action space). ``transition_noball`` is the
-# ablation's transition controller ("GYF w/o transition"), trained like ``transition`` on
-# ``--task.scenario train_noball``.
-LEARNED = ("transition", "standing", "recovery", "transition_noball")
+# Learned controllers: every policy a registered task ships (each file records its action space).
+LEARNED = tuple(SHIPPED_POLICIES)
 
 
 @dataclass(frozen=True)

@@ -51,6 +51,7 @@ from gyf.robot.go1_model import PHYSICS_DT_S, SceneCfg
 from gyf.sim.batch_sim import CONTROL_DT_S, SUBSTEPS
 from gyf.tasks.fall_env import EnvCfg
 from gyf.tasks.modes import REGULAR, REVERSED, STANDING, ModeThresholds
+from gyf.tasks.registry import SHIPPED_POLICIES
 from gyf.tasks.observations import projected_gravity
 from gyf.tasks.scenarios import (
     DROP_CLEARANCE_M,
@@ -68,17 +69,7 @@ CELL_FORMAT = 2  # raised when what a cell stores changes, so old caches rerun
 REQUIRED_POLICIES = ("standing", "transition", "recovery", "planner")
 ABLATION_POLICY = "transition_noball"
 # How each policy file is made (the first thing a user sees when one is missing).
-PRODUCED_BY = {
-    **{
-        name: f"gyf train {name}, then gyf ship --controller {name} --checkpoint runs/train/{name}/model_latest.pt"
-        for name in ("standing", "transition", "recovery")
-    },
-    "planner": "gyf train planner --ship",
-    "transition_noball": (
-        "the three training runs of the transition recipe on --task.scenario train_noball (docs/training.md, "
-        "'The ablation's transition controller'), then gyf ship --controller transition_noball"
-    ),
-}
+PRODUCED_BY = {**SHIPPED_POLICIES, "planner": "gyf train planner --ship"}
 
 METRICS_I = (
     ("peak_contact_force_n", "contact force [N]"),

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, make_dataclass
 from pathlib import Path
 
-from gyf.tasks.recovery import RecoveryTaskCfg
-from gyf.tasks.standing import StandingTaskCfg
+from gyf.tasks.registry import TaskSpec, TASKS
+from gyf.tasks.rl_task import TaskCfg
 from gyf.tasks.transition import TransitionTaskCfg
-from gyf.tasks.transition_code import CodeTransitionTaskCfg
 
 
 @dataclass(frozen=True)
@@ -41,9 +40,9 @@ class PolicyCfg:
 
 @dataclass(frozen=True)
 class TrainCfg:
-    """``gyf train transition``: PPO on the transition controller's task."""
+    """PPO on one task; ``TRAIN_CFGS`` has each registered task's own (``gyf train NAME``)."""
 
-    task: TransitionTaskCfg = field(default_factory=TransitionTaskCfg)
+    task: TaskCfg = field(default_factory=TransitionTaskCfg)
     ppo: PPOCfg = field(default_factory=PPOCfg)
     policy: PolicyCfg = field(default_factory=PolicyCfg)
     num_steps_per_env: int = 24
@@ -61,51 +60,25 @@ class TrainCfg:
     """With --init-from: reset the action noise to this std (default: keep the checkpoint's)."""
 
 
-@dataclass(frozen=True)
-class StandingTrainCfg(TrainCfg):
-    """``gyf train standing``: PPO on the working policy's task (stand on the hind feet)."""
-
-    task: StandingTaskCfg = field(default_factory=StandingTaskCfg)
-    # Balancing on two feet does not survive the transition task's exploration noise
-    # (0.2 = 0.52 rad at the thighs): with it every standing start fell within a second.
-    policy: PolicyCfg = field(default_factory=lambda: PolicyCfg(init_std=0.07))
-    max_iterations: int = 1000
-    log_dir: Path = Path("runs/train/standing")
-
-
-@dataclass(frozen=True)
-class RecoveryTrainCfg(TrainCfg):
-    """``gyf train recovery``: PPO on the recovery controller's task (reversed -> regular)."""
-
-    task: RecoveryTaskCfg = field(default_factory=RecoveryTaskCfg)
-    max_iterations: int = 500
-    log_dir: Path = Path("runs/train/recovery")
+def _train_cfg_type(name: str, spec: TaskSpec) -> type[TrainCfg]:
+    """``gyf train NAME``'s config: TrainCfg with the task's own config and its registry defaults."""
+    cls = make_dataclass(
+        f"{''.join(w.capitalize() for w in name.split('_'))}TrainCfg",
+        [
+            ("task", spec.cfg, field(default_factory=spec.cfg)),
+            ("ppo", PPOCfg, field(default_factory=lambda: PPOCfg(gamma=spec.gamma))),
+            ("policy", PolicyCfg, field(default_factory=lambda: PolicyCfg(init_std=spec.init_std))),
+            ("max_iterations", int, field(default=spec.max_iterations)),
+            ("log_dir", Path, field(default=Path("runs/train") / name)),
+        ],
+        bases=(TrainCfg,),
+        frozen=True,
+    )
+    cls.__doc__ = f"``gyf train {name}``: PPO on {spec.task.__name__}."
+    return cls
 
 
-# 200 M samples at 4096 envs x 24 steps (the official run: 3.7e8, sheet 7).
-CODE_RECIPE_ITERATIONS = 2035
-
-
-@dataclass(frozen=True)
-class CodeTransitionTrainCfg(TrainCfg):
-    """``gyf train transition_code``: the official code's transition recipe (tasks/transition_code.py).
-
-    Its PPO differs from ours where the code's does: gamma 0.99 and an initial action std of
-    1 rad (sheet 7). The loop keeps ours (2 epochs x 8 minibatches, bf16) for speed."""
-
-    task: CodeTransitionTaskCfg = field(default_factory=CodeTransitionTaskCfg)
-    ppo: PPOCfg = field(default_factory=lambda: PPOCfg(gamma=0.99))
-    policy: PolicyCfg = field(default_factory=lambda: PolicyCfg(init_std=1.0))
-    max_iterations: int = CODE_RECIPE_ITERATIONS
-    log_dir: Path = Path("runs/train/transition_code")
-
-
-TRAIN_CFGS: dict[str, type[TrainCfg]] = {
-    "transition": TrainCfg,
-    "transition_code": CodeTransitionTrainCfg,
-    "standing": StandingTrainCfg,
-    "recovery": RecoveryTrainCfg,
-}
+TRAIN_CFGS: dict[str, type[TrainCfg]] = {name: _train_cfg_type(name, spec) for name, spec in TASKS.items()}
 
 
 def rsl_rl_cfg(cfg: TrainCfg) -> dict:

@@ -25,11 +25,9 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rsl_rl.algorithms import PPO
 from torch.utils.tensorboard import SummaryWriter
 
-from gyf.tasks.recovery import RecoveryTask, RecoveryTaskCfg
+from gyf.tasks.actions import NUM_ACTIONS
+from gyf.tasks.registry import task_for
 from gyf.tasks.rl_task import RLTask
-from gyf.tasks.standing import StandingTask, StandingTaskCfg
-from gyf.tasks.transition import TransitionTask, TransitionTaskCfg
-from gyf.tasks.transition_code import CodeTransitionTask, CodeTransitionTaskCfg
 from gyf.training.config import TrainCfg, rsl_rl_cfg
 from gyf.training.vec_env import GyfVecEnv
 
@@ -43,16 +41,8 @@ EPISODE_COLUMNS = CURVE_COLUMNS[7:14]
 
 
 def make_task(cfg: TrainCfg, seed: int) -> RLTask:
-    """The task a config's ``task`` field describes."""
-    if isinstance(cfg.task, StandingTaskCfg):
-        return StandingTask(cfg.task, seed)
-    if isinstance(cfg.task, RecoveryTaskCfg):
-        return RecoveryTask(cfg.task, seed)
-    if isinstance(cfg.task, CodeTransitionTaskCfg):
-        return CodeTransitionTask(cfg.task, seed)
-    if isinstance(cfg.task, TransitionTaskCfg):
-        return TransitionTask(cfg.task, seed)
-    raise TypeError(f"no task for config {type(cfg.task).__name__}")
+    """The task a config's ``task`` field describes (``tasks/registry.py``)."""
+    return task_for(cfg.task)(cfg.task, seed)
 
 
 @dataclass
@@ -87,7 +77,7 @@ def save_checkpoint(path: Path, alg: PPO, cfg: TrainCfg, iteration: int, env_ste
         wall_s=wall_s,
         train_cfg=cfg_to_dict(cfg),
         obs_dim=alg.actor.obs_dim,
-        num_actions=12,
+        num_actions=NUM_ACTIONS,
     )
     tmp = path.with_suffix(".tmp")
     torch.save(state, tmp)
