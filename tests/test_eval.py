@@ -5,8 +5,8 @@ import json
 
 import numpy as np
 
-from gyf.sim.command import PDCommand
 from gyf.evaluation.runner import METRIC_KEYS, run_rollouts, write_results
+from gyf.sim.command import PDCommand
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.modes import REGULAR
 from gyf.tasks.safety import SafetyPeaks

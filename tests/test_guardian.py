@@ -7,14 +7,14 @@ import torch
 from gyf.controllers.base import FallAware
 from gyf.controllers.builtin import HoldController
 from gyf.controllers.guardian import FRESH_HEIGHT_PASSES, Guardian, dispatch
-from gyf.policy_store import shipped_policy_path
-from gyf.controllers.registry import CONTROLLERS, make_controller
 from gyf.controllers.handover import needs_stand_in
-from gyf.evaluation.runner import run_rollouts
 from gyf.controllers.planner import CMD, PREV_HEIGHT, PREV_SIGMA, PlannerNet, planner_record
 from gyf.controllers.planner_rules import INITIAL_HEIGHT_M, SETTLE_STEPS, Skill
+from gyf.controllers.registry import CONTROLLERS, make_controller
+from gyf.evaluation.runner import run_rollouts
+from gyf.policy_store import shipped_policy_path
 from gyf.tasks.fall_env import EnvCfg
-from gyf.tasks.modes import Mode, NOMINAL
+from gyf.tasks.modes import NOMINAL, Mode
 from gyf.tasks.observations import FOOT_CONTACT, GRAVITY, OBS_DIM, OBS_HISTORY_DIM
 
 POSES = (Mode.STANDING, Mode.REGULAR, Mode.REVERSED)  # working, transition, recovery stand-ins

@@ -1,7 +1,6 @@
 """Safety metrics on small hand-computed cases."""
 
 import numpy as np
-import pytest
 
 from gyf.sim.physics import CODE_TRUNK_MASS_KG, ground_contact_force, jerk_magnitude, kinematic_acc, paper_contact_force
 from gyf.tasks.safety import PaperProtocolPeaks, SafetyPeaks

@@ -1,7 +1,15 @@
 import numpy as np
 
-from gyf.tasks.observations import OBS_DIM, OBS_HISTORY_DIM, NoiseCfg, ObsHistory, add_noise, observation, projected_gravity
 from gyf.tasks.modes import REGULAR, REVERSED, STANDING
+from gyf.tasks.observations import (
+    OBS_DIM,
+    OBS_HISTORY_DIM,
+    NoiseCfg,
+    ObsHistory,
+    add_noise,
+    observation,
+    projected_gravity,
+)
 
 
 def test_projected_gravity_of_the_three_modes():

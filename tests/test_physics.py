@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from gyf.sim.physics import jerk_magnitude, kinematic_acc
 from gyf.robot import go1_constants as c
 from gyf.robot.go1_model import PHYSICS_DT_S, SceneCfg
 from gyf.sim.batch_sim import SUBSTEPS, BatchSim, SimCfg
+from gyf.sim.physics import jerk_magnitude, kinematic_acc
 from gyf.sim.randomization import RandomizationCfg, apply_randomization
 from gyf.tasks.modes import REGULAR, REVERSED, Mode, classify_modes
 from gyf.tasks.observations import FOOT_CONTACT_THRESHOLD_N, projected_gravity

@@ -10,10 +10,15 @@ import pytest
 import torch
 
 from gyf.cli import main
-from gyf.sim.command import PDCommand
-from gyf.errors import UserError
-from gyf.training.planner_data import PlannerDataCfg, collect, com_height_m, load_dataset, save_dataset
-from gyf.controllers.planner import CMD, PLANNER_INPUT_DIM, PREV_HEIGHT, PREV_SIGMA, PlannerNet, load_planner, planner_input
+from gyf.controllers.planner import (
+    CMD,
+    PLANNER_INPUT_DIM,
+    PREV_HEIGHT,
+    PREV_SIGMA,
+    PlannerNet,
+    load_planner,
+    planner_input,
+)
 from gyf.controllers.planner_rules import (
     FALL_ACC_M_S2,
     LOW_HEIGHT_M,
@@ -23,12 +28,15 @@ from gyf.controllers.planner_rules import (
     reversed_in_obs,
     update_cmd,
 )
-from gyf.training.planner_train import PlannerTrainCfg, fit, loss_terms, outputs, split_rollouts
+from gyf.errors import UserError
+from gyf.sim.command import PDCommand
 from gyf.sim.randomization import RandomizationCfg
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.modes import REGULAR, Mode
 from gyf.tasks.observations import ANG_VEL, FOOT_CONTACT, GRAVITY, OBS_DIM, OBS_HISTORY_DIM
 from gyf.tasks.scenarios import get_scenario
+from gyf.training.planner_data import PlannerDataCfg, collect, com_height_m, load_dataset, save_dataset
+from gyf.training.planner_train import PlannerTrainCfg, fit, loss_terms, outputs, split_rollouts
 
 # Low-level controllers that need no trained file besides the shipped transition policy; the
 # regular pose held by PD is knocked over by the ball, so the rollouts fall.

@@ -10,11 +10,11 @@ import pytest
 import torch
 
 from gyf.controllers.builtin import DampingController
+from gyf.controllers.planner import PlannerNet, planner_record
 from gyf.controllers.policy import ActorNet, load_actor
 from gyf.controllers.registry import make_controller, policies_used
-from gyf.evaluation.reproduce import (
-    METHODS,
-    PHASE_STARTS,
+from gyf.evaluation.report.paper import METHODS, PAPER_TABLE_I
+from gyf.evaluation.report.stats import (
     align_from,
     ball_gone_substep,
     clearly_lower,
@@ -24,13 +24,13 @@ from gyf.evaluation.reproduce import (
     phase_coordinates,
     reduction_pct,
 )
-from gyf.evaluation.suite import PAPER_TABLE_I
-from gyf.controllers.planner import PlannerNet, planner_record
 from gyf.robot.go1_model import SceneCfg
 from gyf.sim.batch_sim import SUBSTEPS
+from gyf.tasks.kinematics import Kinematics
 from gyf.tasks.modes import STANDING
 from gyf.tasks.observations import OBS_HISTORY_DIM, projected_gravity
-from gyf.tasks.scenarios import RELEASE_PITCHES_DEG, Kinematics, get_scenario
+from gyf.tasks.scenarios import get_scenario
+from gyf.tasks.starts import PHASE_STARTS, RELEASE_PITCHES_DEG
 
 ROLLOUTS = 50
 
@@ -112,7 +112,19 @@ def test_release_starts_are_the_standing_pose_pitched_nose_up_on_the_ground():
         np.testing.assert_allclose(st.qpos[:, 7:19], [STANDING.q] * 2)
         np.testing.assert_allclose(st.q_target, [STANDING.q] * 2)  # the lock until the first command
         assert abs(kin.lowest_point(st.qpos[0]) - 0.001) < 1e-9 and not st.qvel.any()
-    assert len(PHASE_STARTS) >= 5
+
+
+@pytest.mark.parametrize(
+    "label,gz,gxy",
+    [("standing", 0.0, (1.0, 0.0)), ("nose down 60°", -0.5, (0.866, 0.0)), ("on its side (roll 90°)", 0.0, (0.0, 1.0)),
+     ("tail down 120°", 0.5, (0.866, 0.0)), ("roll 135°", 0.707, (0.0, 0.707)), ("upside down", 1.0, (0.0, 0.0))],
+)
+def test_phase_plane_starts_are_registered_scenarios_at_their_orientation(label, gz, gxy):
+    """Each start's gravity in the trunk frame (regular: g_z = -1) matches its label; rerunnable with gyf eval."""
+    name, _ = PHASE_STARTS[label]
+    st = get_scenario(name).sample(Kinematics(SceneCfg()), np.random.default_rng(0), 1)
+    g = projected_gravity(st.qpos[:, 3:7])[0]
+    np.testing.assert_allclose([g[2], abs(g[0]), abs(g[1])], [gz, *gxy], atol=1e-3)
 
 
 # --- dev policies: random weights in the shipped file formats, so the command runs before training ends ----

@@ -3,13 +3,12 @@
 import numpy as np
 import pytest
 
+from gyf.tasks.modes import REGULAR, REVERSED, STANDING, Mode
 from gyf.tasks.rewards import (
     RewardContext,
     balance_angular_velocity,
     balance_front_feet_contact,
     balance_hind_feet_air,
-    standing_height,
-    standing_orientation,
     safety_base_acc,
     safety_base_jerk,
     safety_contact_force_z,
@@ -18,12 +17,13 @@ from gyf.tasks.rewards import (
     smooth_action_rate,
     smooth_torque,
     stable_mode_bonus,
+    standing_height,
+    standing_orientation,
     transition_gravity_angle,
     transition_gravity_distance,
     transition_height_distance,
     transition_joint_distance,
 )
-from gyf.tasks.modes import REGULAR, REVERSED, STANDING, Mode
 
 DT = 0.005
 

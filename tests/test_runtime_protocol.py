@@ -12,7 +12,14 @@ import pytest
 from gyf.runtime.deploy import deploy_sim
 from gyf.runtime.manifest import load_manifest
 from gyf.runtime.protocol import (
-    CMD_SIZE, STATE_SIZE, SeqFilter, UdpRobot, decode_cmd, decode_state, encode_cmd, encode_state,
+    CMD_SIZE,
+    STATE_SIZE,
+    SeqFilter,
+    UdpRobot,
+    decode_cmd,
+    decode_state,
+    encode_cmd,
+    encode_state,
 )
 from gyf.runtime.runlog import FAULT_CODE, read_log
 from gyf.runtime.runtime import RuntimeCfg, run

@@ -4,11 +4,13 @@ import mujoco
 import numpy as np
 import pytest
 
-from gyf.tasks.observations import projected_gravity
 from gyf.sim.command import PDCommand
 from gyf.tasks.fall_env import EnvCfg, FallEnv
+from gyf.tasks.kinematics import Kinematics
 from gyf.tasks.modes import STANDING
-from gyf.tasks.scenarios import SCENARIOS, Kinematics, get_scenario, sample_rising, sample_rolling
+from gyf.tasks.observations import projected_gravity
+from gyf.tasks.scenarios import SCENARIOS, get_scenario
+from gyf.tasks.starts import sample_rising, sample_rolling
 
 
 def contacts_with_ground(kin, qpos, dz=0.0):
@@ -183,7 +185,7 @@ def test_train_code_strikes_only_the_crouched_half_with_the_code_launch():
     hold = PDCommand(env.sim.last_action.copy(), np.ones(64))
     for _ in range(env.disturbance_step):
         env.step(hold)
-    a, v = env.sim.ball_qpos_adr, env.sim.ball_qvel_adr
+    v = env.sim.ball_qvel_adr
     struck = ~env.ball_gone
     np.testing.assert_array_equal(struck, env.strike)
     vel = env.sim.qvel[struck, v : v + 3]

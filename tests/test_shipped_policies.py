@@ -5,8 +5,8 @@ import pytest
 import torch
 
 from gyf.controllers.policy import load_actor
-from gyf.policy_store import shipped_policy_path
 from gyf.evaluation.runner import run_rollouts
+from gyf.policy_store import shipped_policy_path
 from gyf.tasks.fall_env import EnvCfg
 
 # name -> (training scenario recorded in the policy, a scenario to smoke-test it on)
@@ -34,8 +34,8 @@ def test_shipped_policy_smoke_rollout(name):
 
 def test_gyf_keeps_the_working_policy_until_the_ball():
     """Closed loop with the shipped planner: a robot standing from the start is not a fall."""
-    from gyf.controllers.registry import make_controller
     from gyf.controllers.planner_rules import Skill
+    from gyf.controllers.registry import make_controller
     from gyf.tasks.fall_env import FallEnv
     from gyf.tasks.modes import Mode
     from gyf.tasks.scenarios import get_scenario

@@ -1,4 +1,5 @@
-from gyf.evaluation.suite import PAPER_TABLE_I, reduction_table, suite_table
+from gyf.evaluation.report.paper import PAPER_TABLE_I
+from gyf.evaluation.suite import reduction_table, suite_table
 
 
 def summary(controller, scenario, contact, jerk, net):
@@ -23,3 +24,17 @@ def test_suite_table_shows_the_papers_gyf_row_for_the_transition_controller():
     table = suite_table([summary("transition", "drop", 250.0, 3000.0, 500.0)])
     assert "33 ± 73 / 1032 ± 290 / 100 ± 27" in table
     assert "50% / 25% / 0% / 25%" in table
+
+
+def test_suite_is_a_plan_over_cached_cells(tmp_path):
+    from gyf.evaluation.report.cells import ReproduceCfg
+    from gyf.evaluation.suite import suite
+
+    cfg = ReproduceCfg(rollouts=4, seed=0, out=tmp_path, envs=4, threads=1)
+    out = suite(cfg, ("damping", "hold-regular"), ("drop",), show_progress=False)
+    text = out.read_text()
+    assert "| drop | damping | 4 |" in text and "| drop | hold-regular | 4 |" in text
+    cell = tmp_path / "cells" / "drop" / "damping" / "cell.json"
+    stamp = cell.stat().st_mtime_ns
+    suite(cfg, ("damping",), ("drop",), show_progress=False)
+    assert cell.stat().st_mtime_ns == stamp  # read back, not rerun

@@ -11,14 +11,16 @@ import torch
 
 from gyf.controllers.policy import load_actor
 from gyf.errors import PolicyLoadError
-from gyf.runtime.export import export_onnx
 from gyf.policy_store import shipped_policy_path
+from gyf.robot import go1_constants as c
+from gyf.runtime.export import export_onnx
+from gyf.tasks.actions import ACTION_DEFAULT_RAD, ACTION_SCALE_RAD, action_to_joint_targets
+from gyf.tasks.kinematics import Kinematics
 from gyf.tasks.modes import REGULAR, REVERSED, STANDING
 from gyf.tasks.recovery import RecoveryTask, RecoveryTaskCfg
-from gyf.tasks.scenarios import Kinematics, get_scenario, sample_near_standing
+from gyf.tasks.scenarios import get_scenario
 from gyf.tasks.standing import StandingTask, StandingTaskCfg
-from gyf.robot import go1_constants as c
-from gyf.tasks.actions import ACTION_DEFAULT_RAD, ACTION_SCALE_RAD, action_to_joint_targets
+from gyf.tasks.starts import sample_near_standing
 from gyf.tasks.transition import TransitionTask, TransitionTaskCfg
 from gyf.training.config import TRAIN_CFGS, TrainCfg
 from gyf.training.trainer import build, init_weights, train

@@ -16,9 +16,10 @@ import re
 import shlex
 import sys
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any, Callable, Literal
+from typing import Annotated, Any, Literal
 
 import tyro
 
@@ -63,8 +64,7 @@ class SuiteCmd:
     rollouts: int = 5000
     seed: int = 0
     out: Path = Path("runs/suite")
-    working: str = "standing"
-    """Working policy that drives before the handover in stage and ball (the shipped standing policy; 'hold' holds the pose by PD)."""
+    """Its cells go to OUT/cells (reused when rerun, as gyf reproduce's), the table to OUT/results.md."""
     envs: int = 250
     threads: int = 2
 
@@ -266,26 +266,19 @@ def run_eval(cmd: EvalCmd) -> None:
 
 
 def run_suite(cmd: SuiteCmd) -> None:
-    from gyf.evaluation.runner import run_rollouts, write_results
-    from gyf.evaluation.suite import reduction_table, suite_table
+    from gyf.evaluation.report.cells import ReproduceCfg
+    from gyf.evaluation.suite import suite
 
-    for c in (*cmd.controllers, cmd.working):
+    for c in cmd.controllers:
         for sc in cmd.scenarios:
             _check_names(c, sc)
     if cmd.rollouts <= 0 or cmd.envs <= 0 or cmd.threads <= 0:
         raise UserError("--rollouts, --envs and --threads must be positive")
     _check_writable_dir(cmd.out)
-    env_cfg = _env_cfg(EvalCmd(envs=cmd.envs, threads=cmd.threads))
-    summaries = []
-    for sc in cmd.scenarios:
-        for c in cmd.controllers:
-            result = run_rollouts(c, sc, cmd.rollouts, cmd.seed, env_cfg, working=cmd.working)
-            write_results(result, cmd.out / f"{sc}_{c}")
-            summaries.append(result.summary)
-    table = suite_table(summaries) + "\n" + reduction_table(summaries)
-    (cmd.out / "results.md").write_text(table)
-    print(table)
-    print(f"wrote {cmd.out}/results.md and one folder per cell")
+    cfg = ReproduceCfg(rollouts=cmd.rollouts, seed=cmd.seed, out=cmd.out, envs=cmd.envs, threads=cmd.threads)
+    out = suite(cfg, cmd.controllers, cmd.scenarios)
+    print(out.read_text())
+    print(f"wrote {out} and the cells in {cmd.out / 'cells'}")
 
 
 def run_bench(cmd: BenchCmd) -> None:
@@ -308,9 +301,8 @@ def _train_tasks() -> tuple[str, ...]:
 
 
 def run_train(cfg) -> None:
-    from gyf.training.trainer import train
-
     from gyf.tasks.scenarios import SCENARIOS
+    from gyf.training.trainer import train
 
     if cfg.task.num_envs <= 0 or cfg.max_iterations <= 0 or cfg.num_steps_per_env <= 0:
         raise UserError("--task.num-envs, --max-iterations and --num-steps-per-env must be positive")
@@ -371,8 +363,8 @@ def run_train_planner(cfg, command: str) -> None:
 
 
 def run_reproduce(cfg, command: str) -> None:
-    """``gyf reproduce``: the paper's tables and figures (gyf/evaluation/reproduce.py)."""
-    from gyf.evaluation.reproduce import reproduce, resolve_policies
+    """``gyf reproduce``: the paper's tables and figures (gyf/evaluation/report/)."""
+    from gyf.evaluation.report import reproduce, resolve_policies
 
     resolve_policies(cfg.policies)  # a missing policy fails before anything is written
     _check_writable_dir(Path(cfg.out))
@@ -721,7 +713,7 @@ def main(argv: list[str] | None = None) -> int:
         if name not in COMMANDS and name not in ("train", "reproduce"):
             raise UserError(f"unknown command {name!r} (choose from {', '.join(COMMANDS)})")
         if name == "reproduce":
-            from gyf.evaluation.reproduce import ReproduceCfg
+            from gyf.evaluation.report import ReproduceCfg
 
             run_reproduce(_parse(name, ReproduceCfg, rest), "gyf reproduce " + shlex.join(rest))
             return 0

@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from gyf.sim.command import PDCommand
 from gyf.robot import go1_constants as c
+from gyf.sim.command import PDCommand
 from gyf.tasks.modes import NOMINAL, Mode
 from gyf.tasks.observations import JOINT_POS, OBS_DIM
-
 
 # [CODE] The official code's damping mode: Kp 0, Kd 40 (sheet 8.3), against the paper text's Kd 0.5.
 CODE_DAMPING_KD = 40.0

@@ -18,14 +18,14 @@ stand-in in front of it (``controllers/handover.py``).
 
 from __future__ import annotations
 
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from gyf.controllers.base import Controller
-from gyf.sim.command import PDCommand, mix_commands
 from gyf.controllers.planner import planner_input
 from gyf.controllers.planner_rules import INITIAL_HEIGHT_M, SETTLE_STEPS, Skill, reversed_in_obs, update_cmd
+from gyf.sim.command import PDCommand, mix_commands
 
 # A planner maps inputs (n, 145) to skill logits (n, 3) and a CoM height estimate (n,) m.
 PlannerFn = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]

@@ -7,7 +7,7 @@ needs no stand-in. Evaluation, ``gyf render`` and the report all decide it here.
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

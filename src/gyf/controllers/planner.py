@@ -18,9 +18,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from gyf.policy_store import read_torch_file
-from gyf.errors import PolicyLoadError
 from gyf.controllers.planner_rules import NUM_SKILLS
+from gyf.errors import PolicyLoadError
+from gyf.policy_store import read_torch_file
 from gyf.tasks.observations import OBS_HISTORY_DIM
 
 PLANNER_INPUT_DIM = OBS_HISTORY_DIM + NUM_SKILLS + 1 + NUM_SKILLS  # 145

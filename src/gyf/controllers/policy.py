@@ -13,9 +13,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from gyf.sim.command import PDCommand
 from gyf.errors import PolicyLoadError
 from gyf.policy_store import read_torch_file
+from gyf.sim.command import PDCommand
 from gyf.tasks.actions import NUM_ACTIONS, joint_target_map
 from gyf.tasks.observations import OBS_HISTORY_DIM
 

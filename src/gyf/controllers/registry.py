@@ -2,16 +2,16 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Mapping
 
 from gyf.controllers.base import Controller
 from gyf.controllers.builtin import CODE_DAMPING_KD, DampingController, HoldController
 from gyf.controllers.guardian import Guardian
+from gyf.controllers.planner import load_planner
 from gyf.controllers.policy import PolicyController
 from gyf.policy_store import shipped_policy_path
-from gyf.controllers.planner import load_planner
 from gyf.tasks.modes import Mode
 from gyf.tasks.registry import SHIPPED_POLICIES
 

@@ -20,8 +20,9 @@ from mujoco import batch as mjbatch
 from gyf.evaluation.runner import run_rollouts
 from gyf.sim.batch_sim import SUBSTEPS
 from gyf.tasks.fall_env import EnvCfg
+from gyf.tasks.kinematics import Kinematics
 from gyf.tasks.modes import REGULAR
-from gyf.tasks.scenarios import Kinematics, get_scenario
+from gyf.tasks.scenarios import get_scenario
 
 
 @dataclass(frozen=True)

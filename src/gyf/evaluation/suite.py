@@ -1,30 +1,18 @@
-"""Markdown table of several evaluation summaries, next to the paper's Table I where it has a value."""
+"""``gyf suite``: every listed controller on every listed scenario, a plan over the report's cells.
+
+The cells are the report's (``report/cells.py``): cached under ``DIR/cells`` by their key, so a
+rerun reads finished ones back. The table sets each summary next to the paper's Table I where it
+has a value.
+"""
 
 from __future__ import annotations
 
-# Paper, Table I (5000 rollouts each): (scenario, method) -> (contact N, jerk m/s³, net force N) as (mean, std).
-PAPER_TABLE_I = {
-    ("stage", "gyf"): ((927.53, 1120.41), (3326.09, 1909.23), (328.84, 187.39)),
-    ("ball", "gyf"): ((768.83, 971.40), (3045.31, 1859.27), (287.79, 190.91)),
-    ("drop", "gyf"): ((32.96, 72.82), (1031.60, 289.94), (100.36, 26.64)),
-    ("stage", "standing"): ((1826.52, 1243.09), (4661.36, 1976.24), (435.66, 196.06)),
-    ("ball", "standing"): ((1898.42, 1216.88), (4710.29, 1805.00), (439.44, 168.42)),
-    ("drop", "standing"): ((1614.06, 887.46), (3859.92, 1130.01), (340.11, 104.52)),
-    ("stage", "damping"): ((1485.66, 1210.20), (4170.42, 1454.35), (399.55, 143.07)),
-    ("ball", "damping"): ((1736.59, 1390.58), (3831.76, 1884.66), (359.36, 191.56)),
-    ("drop", "damping"): ((1172.53, 1003.96), (3717.58, 1118.49), (358.98, 102.05)),
-}
-# Paper, Table II (real robot, released at a pitch from the regular mode; GYF 3 runs, baselines 1):
-# (pitch deg, method) -> (peak base acc m/s², peak base jerk m/s³). The paper notes the IMU saturates,
-# so the baselines' true peaks may be higher.
-PAPER_TABLE_II = {
-    (45, "gyf"): (20.2, 1203.08), (75, "gyf"): (25.71, 1424.37),
-    (105, "gyf"): (26.85, 1423.46), (135, "gyf"): (17.23, 1177.45),
-    (45, "standing"): (29.58, 1734.56), (75, "standing"): (34.78, 1934.76),
-    (105, "standing"): (46.22, 2567.05), (135, "standing"): (32.34, 1569.56),
-    (45, "damping"): (40.53, 2323.48), (75, "damping"): (42.30, 2543.44),
-    (105, "damping"): (44.23, 2329.88), (135, "damping"): (29.27, 1667.79),
-}
+from pathlib import Path
+
+from gyf.evaluation.report.cells import Cell, ReproduceCfg, resolve_policies, run_cells, sha256, summary
+from gyf.evaluation.report.paper import PAPER_TABLE_I
+from gyf.tasks.scenarios import get_scenario
+
 _KEYS = ("peak_contact_force_n", "peak_base_jerk_m_s3", "peak_base_net_force_n")
 # Our controller whose paper row is compared: on `drop` the paper's GYF runs its transition
 # controller from the first step (the planner selects it at once), so ours is compared with it.
@@ -73,3 +61,14 @@ def reduction_table(summaries: list[dict], baseline: str = "damping") -> str:
         paper = " / ".join(f"{100 * (g[0] - d[0]) / d[0]:+.0f} %" for g, d in zip(gyf, damp)) if gyf and damp else "-"
         lines.append(f"| {s['scenario']} | {s['controller']} | " + " | ".join(ours) + f" | {paper} |")
     return "\n".join(lines) + "\n" if len(lines) > 2 else ""
+
+
+def suite(cfg: ReproduceCfg, controllers: tuple[str, ...], scenarios: tuple[str, ...], show_progress: bool = True) -> Path:
+    """Run (or read back) the cells, write ``DIR/results.md`` and return its path."""
+    files, _ = resolve_policies(cfg.policies)
+    cells = [Cell(c, get_scenario(sc)) for sc in scenarios for c in controllers]
+    run_cells(cells, cfg, files, {n: sha256(p) for n, p in files.items()}, show_progress)
+    summaries = [summary(cfg, c.controller, c.scenario.name) for c in cells]
+    out = cfg.out / "results.md"
+    out.write_text(suite_table(summaries) + "\n" + reduction_table(summaries))
+    return out

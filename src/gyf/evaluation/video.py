@@ -11,9 +11,9 @@ import numpy as np
 
 from gyf.controllers.handover import HandoverController, needs_stand_in
 from gyf.controllers.registry import make_controller
+from gyf.sim.batch_sim import CONTROL_DT_S
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.scenarios import get_scenario
-from gyf.sim.batch_sim import CONTROL_DT_S
 
 
 def render_rollout(

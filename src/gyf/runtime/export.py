@@ -7,20 +7,19 @@ action onto joint targets, so a deployment needs nothing but the
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from pathlib import Path
-
 import logging
 import warnings
+from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import torch
 from torch import nn
 
 from gyf.controllers.policy import load_actor, policy_action_space
-from gyf.tasks.observations import OBS_HISTORY_DIM
 from gyf.robot import go1_constants as c
 from gyf.tasks.actions import ACTION_DEFAULT_RAD, ACTION_SCALE_RAD, Q_AVG_RAD
+from gyf.tasks.observations import OBS_HISTORY_DIM
 
 
 class JointTargetPolicy(nn.Module):

@@ -14,21 +14,21 @@ from __future__ import annotations
 
 import logging
 import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping
 
 import numpy as np
 import torch
 
 import gyf
-from gyf.controllers.policy import load_actor, policy_action_space
-from gyf.policy_store import shipped_policy_path
-from gyf.controllers.registry import GUARDIANS, LEARNED, make_controller
-from gyf.controllers.guardian import FRESH_HEIGHT_PASSES
-from gyf.errors import UserError
 from gyf.controllers import planner_rules as rules
+from gyf.controllers.guardian import FRESH_HEIGHT_PASSES
 from gyf.controllers.planner import CMD, PLANNER_INPUT_DIM, PREV_HEIGHT, PREV_SIGMA, load_planner
+from gyf.controllers.policy import load_actor, policy_action_space
+from gyf.controllers.registry import GUARDIANS, LEARNED, make_controller
+from gyf.errors import UserError
+from gyf.policy_store import shipped_policy_path
 from gyf.robot import go1_constants as c
 from gyf.runtime.export import JointTargetPolicy
 from gyf.runtime.manifest import SKILLS, sha256_file, write_manifest

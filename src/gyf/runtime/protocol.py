@@ -179,7 +179,7 @@ class UdpRobot:
         while self._running:
             try:
                 buf = self.sock.recv(2048)
-            except (socket.timeout, OSError):
+            except (TimeoutError, OSError):
                 continue
             p = self.filter.accept(decode_state, buf, time.monotonic())
             if p is not None:

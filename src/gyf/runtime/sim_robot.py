@@ -39,9 +39,11 @@ from gyf.sim.batch_sim import CONTROL_DT_S, SUBSTEPS, BatchSim, SimCfg
 from gyf.sim.physics import kinematic_acc
 from gyf.sim.randomization import RandomizationCfg, apply_randomization
 from gyf.tasks.fall_env import BALL_TIMEOUT_S
+from gyf.tasks.kinematics import Kinematics
 from gyf.tasks.observations import NoiseCfg, quat_rotate_inverse
 from gyf.tasks.safety import METRIC_KEYS, SafetyPeaks
-from gyf.tasks.scenarios import Kinematics, ball_launch, get_scenario, horizontal_dirs
+from gyf.tasks.scenarios import get_scenario
+from gyf.tasks.starts import ball_launch, horizontal_dirs
 
 ACTION_DELAY_S = 0.02  # [PAPER] the evaluation's action delay
 _IDS = np.zeros(1, dtype=np.int64)

@@ -15,6 +15,7 @@ from gyf.sim.arrays import vec_norm
 from gyf.sim.batch_sim import CONTROL_DT_S, BatchSim, Jacobian, SimCfg, StepRecord
 from gyf.sim.command import PDCommand
 from gyf.sim.randomization import RandomizationCfg, apply_randomization
+from gyf.tasks.kinematics import Kinematics
 from gyf.tasks.modes import classify_modes
 from gyf.tasks.observations import (
     FOOT_CONTACT_THRESHOLD_N,
@@ -24,7 +25,8 @@ from gyf.tasks.observations import (
     observation,
     projected_gravity,
 )
-from gyf.tasks.scenarios import Kinematics, Scenario, ball_launch, code_ball_launch, horizontal_dirs
+from gyf.tasks.scenarios import Scenario
+from gyf.tasks.starts import ball_launch, code_ball_launch, horizontal_dirs
 
 # A ball that has not touched the robot by then has missed it and is taken away.
 BALL_TIMEOUT_S = 1.0

@@ -12,9 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gyf.sim.physics import jerk_magnitude, kinematic_acc
 from gyf.robot import go1_constants as c
 from gyf.sim.arrays import vec_norm
+from gyf.sim.physics import jerk_magnitude, kinematic_acc
 
 
 @dataclass

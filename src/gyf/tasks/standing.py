@@ -20,7 +20,6 @@ from gyf.tasks.modes import STANDING, Mode
 from gyf.tasks.observations import projected_gravity
 from gyf.tasks.rl_task import RLTask, TaskCfg
 
-
 # An episode fails (ends without bootstrapping) once the trunk is this low or the nose points
 # down, and, once the robot has been upright (forward axis above UPRIGHT_FORWARD_Z), as soon as
 # it tips back below TIPPED_FORWARD_Z: dropping back onto four feet then costs the rest of the

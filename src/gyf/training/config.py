@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, make_dataclass
 from pathlib import Path
 
-from gyf.tasks.registry import TaskSpec, TASKS
+from gyf.tasks.registry import TASKS, TaskSpec
 from gyf.tasks.rl_task import TaskCfg
 from gyf.tasks.transition import TransitionTaskCfg
 

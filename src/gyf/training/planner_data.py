@@ -32,17 +32,18 @@ import numpy as np
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from gyf.controllers.guardian import dispatch
+from gyf.controllers.planner_rules import NUM_SKILLS, LabelStateMachine, Skill
 from gyf.controllers.registry import make_controller
 from gyf.errors import UserError
-from gyf.sim.physics import kinematic_acc
-from gyf.controllers.planner_rules import NUM_SKILLS, LabelStateMachine, Skill
 from gyf.sim.arrays import vec_norm
 from gyf.sim.batch_sim import CONTROL_DT_S, BatchSim
+from gyf.sim.physics import kinematic_acc
 from gyf.sim.randomization import RandomizationCfg
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.modes import Mode
 from gyf.tasks.observations import OBS_HISTORY_DIM, NoiseCfg
-from gyf.tasks.scenarios import PLANNER_BALL_PROBABILITY, PLANNER_HORIZON_S, PLANNER_WORKING_S, get_scenario
+from gyf.tasks.scenarios import get_scenario
+from gyf.tasks.starts import PLANNER_BALL_PROBABILITY, PLANNER_HORIZON_S, PLANNER_WORKING_S
 
 # Rollout ends (``PlannerDataset.rollout_end``).
 END_TIME_CAP = 0

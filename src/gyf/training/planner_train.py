@@ -24,11 +24,11 @@ import torch
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from torch.nn import functional as F
 
-from gyf.policy_store import shipped_policy_path
-from gyf.errors import UserError
-from gyf.training.planner_data import PlannerDataCfg, PlannerDataset, cfg_to_dict, collect, load_dataset, save_dataset
 from gyf.controllers.planner import PlannerNet, planner_input, planner_record
 from gyf.controllers.planner_rules import NUM_SKILLS, Skill
+from gyf.errors import UserError
+from gyf.policy_store import shipped_policy_path
+from gyf.training.planner_data import PlannerDataCfg, PlannerDataset, cfg_to_dict, collect, load_dataset, save_dataset
 
 PLANNER_FILE = "planner.pt"
 
