@@ -30,8 +30,13 @@ def exported():
 def standing_state(m, tick: int = 0) -> RobotState:
     """A robot resting in the regular pose, four feet loaded, stamped now."""
     return RobotState(
-        quat_wxyz=np.array([1.0, 0.0, 0.0, 0.0]), gyro_rad_s=np.zeros(3), q_rad=m.nominal_q_rad["regular"].copy(),
-        dq_rad_s=np.zeros(12), foot_force=np.full(4, 30.0), tick=tick, received_s=time.monotonic(),
+        quat_wxyz=np.array([1.0, 0.0, 0.0, 0.0]),
+        gyro_rad_s=np.zeros(3),
+        q_rad=m.nominal_q_rad["regular"].copy(),
+        dq_rad_s=np.zeros(12),
+        foot_force=np.full(4, 30.0),
+        tick=tick,
+        received_s=time.monotonic(),
     )
 
 

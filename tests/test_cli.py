@@ -31,7 +31,10 @@ def run_cli(*args):
         (["eval", "--controller", "damping", "--checkpoint", "x.pt"], "takes no --checkpoint"),
         (["eval", "--impratio", "0"], "--impratio must be a positive number"),
         (["eval", "--controller", "gyf", "--policy", "transition"], "--policy expects NAME=FILE"),
-        (["eval", "--controller", "damping", "--policy", "transition=x.pt"], "loads no policy 'transition' (it loads: standing)"),
+        (
+            ["eval", "--controller", "damping", "--policy", "transition=x.pt"],
+            "loads no policy 'transition' (it loads: standing)",
+        ),
         (["eval", "--controller", "gyf", "--policy", "transition=/no/t.pt"], "policy file '/no/t.pt' not found"),
         (["train", "transition", "--task.impratio", "nan"], "--task.impratio must be a positive number"),
         (["train", "transition", "--task.scenario", "moon"], "unknown scenario 'moon'"),
@@ -98,7 +101,9 @@ def _progress_csv(path, rows):
 def test_curves_compares_runs_against_wall_clock(tmp_path):
     a, b = _progress_csv(tmp_path / "a.csv", 5), _progress_csv(tmp_path / "b.csv", 8)
     out = tmp_path / "cmp.png"
-    code, _, err = run_cli("curves", "--progress", str(a), str(b), "--labels", "a", "b", "--x", "wall", "--out", str(out))
+    code, _, err = run_cli(
+        "curves", "--progress", str(a), str(b), "--labels", "a", "b", "--x", "wall", "--out", str(out)
+    )
     assert code == 0, err
     assert out.stat().st_size > 10_000
     code, _, err = run_cli("curves", "--progress", str(a), str(b), "--labels", "only-one", "--out", str(out))
@@ -113,7 +118,8 @@ def test_curves_compares_runs_against_wall_clock(tmp_path):
 
 
 def test_policy_flag_repeats_and_every_entry_counts():
-    from gyf.cli import EvalCmd, _parse
+    from gyf.cli.evaluate import EvalCmd
+    from gyf.cli.parsing import parse
 
-    cmd = _parse("eval", EvalCmd, ["--policy", "transition=a.pt", "--policy", "planner=b.pt"])
+    cmd = parse("eval", EvalCmd, ["--policy", "transition=a.pt", "--policy", "planner=b.pt"])
     assert cmd.policy == ("transition=a.pt", "planner=b.pt")

@@ -91,12 +91,16 @@ def test_planner_sees_its_own_height_and_choice_and_the_command_rule():
     for _ in range(3):
         g.act(obs(2))
     first, second, third = planner.inputs
-    np.testing.assert_allclose(first[:, PREV_HEIGHT], 0.52)  # a fresh env: the planner's own estimate, not INITIAL_HEIGHT_M
+    np.testing.assert_allclose(
+        first[:, PREV_HEIGHT], 0.52
+    )  # a fresh env: the planner's own estimate, not INITIAL_HEIGHT_M
     np.testing.assert_array_equal(first[:, PREV_SIGMA], [[1, 0, 0], [1, 0, 0]])
     np.testing.assert_allclose(second[:, PREV_HEIGHT], [0.45, 0.30])
     np.testing.assert_array_equal(second[:, PREV_SIGMA], [[0, 1, 0], [1, 0, 0]])
     np.testing.assert_array_equal(second[:, CMD], [[1, 0, 0], [1, 0, 0]])  # 0.45 m is not low yet
-    np.testing.assert_array_equal(third[:, CMD], [[0, 1, 0], [1, 0, 0]])  # transition chosen and 0.35 m < LOW_HEIGHT_M (0.375 m)
+    np.testing.assert_array_equal(
+        third[:, CMD], [[0, 1, 0], [1, 0, 0]]
+    )  # transition chosen and 0.35 m < LOW_HEIGHT_M (0.375 m)
     np.testing.assert_array_equal(g.cmd, [1, 0])
 
 
@@ -150,7 +154,9 @@ def untrained_planner_shipped(tmp_path, monkeypatch):
     planner = tmp_path / "planner.pt"
     torch.save(planner_record(PlannerNet(), command="test"), planner)
     files = {"planner": planner, "recovery": shipped_policy_path("transition")}
-    monkeypatch.setattr("gyf.controllers.registry.shipped_policy_path", lambda name: files.get(name, shipped_policy_path(name)))
+    monkeypatch.setattr(
+        "gyf.controllers.registry.shipped_policy_path", lambda name: files.get(name, shipped_policy_path(name))
+    )
 
 
 def test_gyf_hold_runs_a_ball_rollout_without_a_working_stand_in(untrained_planner_shipped):
@@ -160,7 +166,9 @@ def test_gyf_hold_runs_a_ball_rollout_without_a_working_stand_in(untrained_plann
     assert not needs_stand_in("gyf-hold", "ball_contact") and needs_stand_in("hold", "ball_contact")
     assert not needs_stand_in("hold", "start")
     # Were a stand-in built, the unknown working name would raise.
-    r = run_rollouts("gyf-hold", "ball", 2, seed=0, env_cfg=EnvCfg(num_envs=2, nthread=1), show_progress=False, working="none")
+    r = run_rollouts(
+        "gyf-hold", "ball", 2, seed=0, env_cfg=EnvCfg(num_envs=2, nthread=1), show_progress=False, working="none"
+    )
     assert r.summary["controller"] == "gyf-hold" and "working_policy" not in r.summary
     assert r.summary["unstable_resets"] == 0
     assert np.isfinite(r.peaks["peak_contact_force_n"]).all()

@@ -49,7 +49,9 @@ def test_a_reset_environment_starts_its_peaks_and_jerk_afresh():
     acc.reset(np.array([0]))
     acc.update(np.array([[[0, 0, -1.0], [0, 0, -1.0]]]), np.array([[3.0, 0.0]]))  # no jump from 5 to -1
     r = acc.result(np.ones(1))
-    np.testing.assert_allclose([r["peak_base_jerk_m_s3"][0], r["peak_base_acc_m_s2"][0], r["peak_contact_force_n"][0]], [0.0, 1.0, 3.0])
+    np.testing.assert_allclose(
+        [r["peak_base_jerk_m_s3"][0], r["peak_base_acc_m_s2"][0], r["peak_contact_force_n"][0]], [0.0, 1.0, 3.0]
+    )
 
 
 def test_accumulator_names_the_body_that_bore_the_peak():

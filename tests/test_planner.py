@@ -41,8 +41,17 @@ from gyf.training.planner_train import PlannerTrainCfg, fit, loss_terms, outputs
 # Low-level controllers that need no trained file besides the shipped transition policy; the
 # regular pose held by PD is knocked over by the ball, so the rollouts fall.
 TINY = PlannerDataCfg(
-    rollouts=6, num_envs=4, nthread=1, working="hold-regular", recovery="hold-reversed", working_s=0.2, horizon_s=0.8,
-    ball_probability=0.75, drop_fraction=0.0, standing_fraction=0.0, ledge_fraction=0.0,
+    rollouts=6,
+    num_envs=4,
+    nthread=1,
+    working="hold-regular",
+    recovery="hold-reversed",
+    working_s=0.2,
+    horizon_s=0.8,
+    ball_probability=0.75,
+    drop_fraction=0.0,
+    standing_fraction=0.0,
+    ledge_fraction=0.0,
 )
 
 
@@ -132,7 +141,9 @@ def test_update_cmd_needs_the_transition_choice_and_a_low_height():
     h = np.array([0.30, 0.30, LOW_HEIGHT_M + 0.01, 0.30])
     np.testing.assert_array_equal(update_cmd(cmd0, prev_sigma, h, np.zeros(4, dtype=bool)), [0, 1, 0, 0])
     # cmd 2 needs cmd 1 first; once raised it never drops, whatever the inputs.
-    np.testing.assert_array_equal(update_cmd(np.array([0, 1, 2]), np.zeros(3, int), np.full(3, 0.5), np.ones(3, bool)), [0, 2, 2])
+    np.testing.assert_array_equal(
+        update_cmd(np.array([0, 1, 2]), np.zeros(3, int), np.full(3, 0.5), np.ones(3, bool)), [0, 2, 2]
+    )
 
 
 def flat_obs(gravity_z: float, feet: int, ang_vel: float) -> np.ndarray:
@@ -311,10 +322,21 @@ def test_train_planner_end_to_end_and_ship(tmp_path, monkeypatch, capsys):
     assert "| target \\ chosen |" in (log / "report.md").read_text()
     net, info = load_planner(shipped)
     assert info["command"].startswith("gyf train planner --collect.rollouts 4")
-    assert info["data_cfg"]["rollouts"] == 4 and info["train_cfg"]["epochs"] == 2 and info["hidden_dims"] == [512, 256, 128]
-    assert torch.equal(torch.load(log / "planner.pt", weights_only=False)["state_dict"]["mlp.0.weight"], net.mlp[0].weight)
+    assert (
+        info["data_cfg"]["rollouts"] == 4
+        and info["train_cfg"]["epochs"] == 2
+        and info["hidden_dims"] == [512, 256, 128]
+    )
+    assert torch.equal(
+        torch.load(log / "planner.pt", weights_only=False)["state_dict"]["mlp.0.weight"], net.mlp[0].weight
+    )
     # Training again from the saved data collects nothing and reads the same rollouts.
-    assert main(["train", "planner", "--data", str(log / "data.npz"), "--epochs", "1", "--log-dir", str(tmp_path / "again")]) == 0
+    assert (
+        main(
+            ["train", "planner", "--data", str(log / "data.npz"), "--epochs", "1", "--log-dir", str(tmp_path / "again")]
+        )
+        == 0
+    )
     assert json.loads((tmp_path / "again" / "metrics.json").read_text())["held_out"]["steps"] == held["steps"]
 
 

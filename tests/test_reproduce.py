@@ -116,8 +116,14 @@ def test_release_starts_are_the_standing_pose_pitched_nose_up_on_the_ground():
 
 @pytest.mark.parametrize(
     "label,gz,gxy",
-    [("standing", 0.0, (1.0, 0.0)), ("nose down 60°", -0.5, (0.866, 0.0)), ("on its side (roll 90°)", 0.0, (0.0, 1.0)),
-     ("tail down 120°", 0.5, (0.866, 0.0)), ("roll 135°", 0.707, (0.0, 0.707)), ("upside down", 1.0, (0.0, 0.0))],
+    [
+        ("standing", 0.0, (1.0, 0.0)),
+        ("nose down 60°", -0.5, (0.866, 0.0)),
+        ("on its side (roll 90°)", 0.0, (0.0, 1.0)),
+        ("tail down 120°", 0.5, (0.866, 0.0)),
+        ("roll 135°", 0.707, (0.0, 0.707)),
+        ("upside down", 1.0, (0.0, 0.0)),
+    ],
 )
 def test_phase_plane_starts_are_registered_scenarios_at_their_orientation(label, gz, gxy):
     """Each start's gravity in the trunk frame (regular: g_z = -1) matches its label; rerunnable with gyf eval."""
@@ -134,8 +140,17 @@ def _actor_file(path, seed):
     torch.manual_seed(seed)
     net = ActorNet(OBS_HISTORY_DIM, [32, 32])
     torch.save(
-        {"actor": net.state_dict(), "obs_dim": OBS_HISTORY_DIM, "num_actions": 12, "hidden_dims": [32, 32],
-         "train_cfg": {}, "iterations": 0, "env_steps": 0, "wall_s": 0.0, "command": "test: random weights"},
+        {
+            "actor": net.state_dict(),
+            "obs_dim": OBS_HISTORY_DIM,
+            "num_actions": 12,
+            "hidden_dims": [32, 32],
+            "train_cfg": {},
+            "iterations": 0,
+            "env_steps": 0,
+            "wall_s": 0.0,
+            "command": "test: random weights",
+        },
         path,
     )
     load_actor(path)
@@ -171,8 +186,19 @@ def _gyf(*args):
 
 def test_missing_policy_is_one_line_naming_the_file_and_its_command(tmp_path, dev_policies):
     out = tmp_path / "rep"
-    r = _gyf("reproduce", "--rollouts", "2", "--out", str(out), "--policies.standing", str(tmp_path / "nope.pt"),
-             "--policies.recovery", str(dev_policies["recovery"]), "--policies.planner", str(dev_policies["planner"]))
+    r = _gyf(
+        "reproduce",
+        "--rollouts",
+        "2",
+        "--out",
+        str(out),
+        "--policies.standing",
+        str(tmp_path / "nope.pt"),
+        "--policies.recovery",
+        str(dev_policies["recovery"]),
+        "--policies.planner",
+        str(dev_policies["planner"]),
+    )
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "nope.pt" in lines[0] and "gyf train standing" in lines[0]
@@ -198,8 +224,15 @@ def test_reproduce_end_to_end_then_resumes_with_only_the_new_cell(tmp_path, dev_
     assert "ablation not run" in r.stderr and "absent.pt" in r.stderr
     report = (out / "report.md").read_text()
     assert "**Not run**: policy file" in report and "absent.pt" in report and "train_noball" in report
-    for f in ("phase_plane.png", "contact_torque_ball3.png", "table_i.csv", "table_i_reductions.csv", "table_ii.csv",
-              "phase_plane.csv", "contact_torque_ball3.csv"):
+    for f in (
+        "phase_plane.png",
+        "contact_torque_ball3.png",
+        "table_i.csv",
+        "table_i_reductions.csv",
+        "table_ii.csv",
+        "phase_plane.csv",
+        "contact_torque_ball3.csv",
+    ):
         assert (out / f).stat().st_size > 100, f
     assert not (out / "ablation_ball3.png").exists()
 
@@ -217,7 +250,9 @@ def test_reproduce_end_to_end_then_resumes_with_only_the_new_cell(tmp_path, dev_
     assert "### Physics protocol" in report and "### Paper protocol" in report and "gap closed" in report
     for a in RELEASE_PITCHES_DEG:
         for c, label in methods:
-            assert re.search(rf"^\| {a}° \| {label} \| `{c}` \| ({STAT}|-) \| [\d.]+ \| ({STAT}|-) \| [\d.]+ \|", report, re.M), (a, c)
+            assert re.search(
+                rf"^\| {a}° \| {label} \| `{c}` \| ({STAT}|-) \| [\d.]+ \| ({STAT}|-) \| [\d.]+ \|", report, re.M
+            ), (a, c)
     table_i = _rows(out / "table_i.csv")
     assert len(table_i) == 2 * 4 * 5 and float(table_i[0]["paper_peak_contact_force_n_mean"]) == 927.53
     assert {r["protocol"] for r in table_i} == {"physics", "paper"}

@@ -21,14 +21,17 @@ def test_export_guardian_prints_each_files_check(monkeypatch, tmp_path, capsys):
     assert out.count("onnxruntime matches torch") == 4 and "manifest.json" in out
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["export", "--guardian", "--out", "x.onnx"], "writes a folder"),
-    (["export", "--guardian", "--checkpoint", "a.pt", "--out", "d"], "--checkpoint"),
-    (["deploy", "--guardian", "/nonexistent/g"], "not found"),
-    (["deploy", "--scenario", "nope"], "unknown scenario"),
-    (["deploy", "--rollouts", "0"], "--rollouts must be positive"),
-    (["deploy", "plot", "/nonexistent/run.gyflog"], "not found"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["export", "--guardian", "--out", "x.onnx"], "writes a folder"),
+        (["export", "--guardian", "--checkpoint", "a.pt", "--out", "d"], "--checkpoint"),
+        (["deploy", "--guardian", "/nonexistent/g"], "not found"),
+        (["deploy", "--scenario", "nope"], "unknown scenario"),
+        (["deploy", "--rollouts", "0"], "--rollouts must be positive"),
+        (["deploy", "plot", "/nonexistent/run.gyflog"], "not found"),
+    ],
+)
 def test_bad_input_is_one_line_and_exit_2(argv, message, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert main(argv) == 2
@@ -53,8 +56,19 @@ def test_deploy_go1_without_the_sdk_says_what_to_install(monkeypatch, tmp_path, 
 
 
 def test_deploy_sim_exits_non_zero_when_the_robot_goes_silent(tmp_path, capsys):
-    argv = ["deploy", "--robot", "sim", "--guardian", str(exported()[0]), "--out", str(tmp_path),
-            "--stop-state-after-s", "0.3", "--inference-deadline-ms", "500"]
+    argv = [
+        "deploy",
+        "--robot",
+        "sim",
+        "--guardian",
+        str(exported()[0]),
+        "--out",
+        str(tmp_path),
+        "--stop-state-after-s",
+        "0.3",
+        "--inference-deadline-ms",
+        "500",
+    ]
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert "stale" in err and "damping held" in err and (tmp_path / "run.gyflog").is_file()
@@ -70,7 +84,11 @@ def test_plot_draws_a_run(tmp_path, capsys):
     from gyf.runtime.manifest import load_manifest
 
     m = load_manifest(exported()[0])
-    run(ScriptedRobot(lambda i: standing_state(m, 20 * i)), m, RuntimeCfg(duration_s=0.2, inference_deadline_s=0.5),
-        tmp_path / "run.gyflog")
+    run(
+        ScriptedRobot(lambda i: standing_state(m, 20 * i)),
+        m,
+        RuntimeCfg(duration_s=0.2, inference_deadline_s=0.5),
+        tmp_path / "run.gyflog",
+    )
     assert main(["deploy", "plot", str(tmp_path / "run.gyflog")]) == 0
     assert (tmp_path / "run.png").stat().st_size > 10_000

@@ -47,7 +47,12 @@ def test_manifest_carries_the_constants_the_runtime_needs():
     m = load_manifest(exported()[0])
     assert (m.kp, m.kd, m.damping_kp, m.damping_kd) == (20.0, 0.5, 0.0, 0.5)
     assert (m.rules.low_height_m, m.rules.settle_steps, m.planner.fresh_height_passes) == (0.375, 10, 2)
-    assert (m.planner.input_dim, m.planner.cmd_start, m.planner.prev_height, m.planner.prev_skill_start) == (145, 138, 141, 142)
+    assert (m.planner.input_dim, m.planner.cmd_start, m.planner.prev_height, m.planner.prev_skill_start) == (
+        145,
+        138,
+        141,
+        142,
+    )
     assert m.obs.part("gravity") == ob.GRAVITY and m.obs.foot_contact_threshold_n == 1.0
     np.testing.assert_array_equal(m.nominal_q_rad["standing"], STANDING.q)
     assert [c.action_space for c in m.controllers] == ["half_range"] * 3
@@ -60,16 +65,18 @@ def test_numpy_rules_equal_the_planner_rules():
     cmd, prev, settled = rng.integers(0, 3, n), rng.integers(0, 3, n), rng.random(n) < 0.5
     height = rng.uniform(0.2, 0.5, n)
     expected = rules.update_cmd(cmd, prev, height, settled)
-    assert [update_cmd(int(c), int(p), float(h), bool(s), m.rules) for c, p, h, s in zip(cmd, prev, height, settled)] == list(expected)
+    assert [
+        update_cmd(int(c), int(p), float(h), bool(s), m.rules) for c, p, h, s in zip(cmd, prev, height, settled)
+    ] == list(expected)
     hist = np.zeros((n, ob.OBS_HISTORY_DIM))
-    o = hist[:, -ob.OBS_DIM:]
+    o = hist[:, -ob.OBS_DIM :]
     o[:, ob.GRAVITY] = rng.normal(size=(n, 3))
     o[:, ob.FOOT_CONTACT] = rng.random((n, 4)) < 0.9
     o[:, ob.ANG_VEL] = rng.normal(scale=1.0, size=(n, 3))
     o[: n // 2, ob.GRAVITY] = (0.0, 0.0, 0.95)
     exp = rules.reversed_in_obs(hist)
     assert 20 < exp.sum() < n - 20
-    assert [reversed_in_obs(h[-ob.OBS_DIM:], m) for h in hist] == list(exp)
+    assert [reversed_in_obs(h[-ob.OBS_DIM :], m) for h in hist] == list(exp)
 
 
 def test_observation_from_robot_state_equals_the_task_observation():

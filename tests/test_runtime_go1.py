@@ -74,7 +74,9 @@ class FakeSdk:
                 sdk.protected += 1
 
         self.UDP, self.Safety = UDP, Safety
-        self.LowCmd = lambda: SimpleNamespace(motorCmd=[SimpleNamespace(q=0.0, dq=0.0, Kp=0.0, Kd=0.0, tau=0.0) for _ in range(20)])
+        self.LowCmd = lambda: SimpleNamespace(
+            motorCmd=[SimpleNamespace(q=0.0, dq=0.0, Kp=0.0, Kd=0.0, tau=0.0) for _ in range(20)]
+        )
         self.LowState = sdk_low_state
 
 

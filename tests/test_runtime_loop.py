@@ -42,8 +42,12 @@ def test_the_loop_sends_guardian_targets_at_50_hz_and_logs_every_step(m, tmp_pat
 
 @pytest.mark.parametrize(
     "field, value, why",
-    [("gyro_rad_s", np.nan, "non-finite"), ("q_rad", 7.0, "joint position"), ("dq_rad_s", 500.0, "joint speed"),
-     ("quat_wxyz", 3.0, "quaternion")],
+    [
+        ("gyro_rad_s", np.nan, "non-finite"),
+        ("q_rad", 7.0, "joint position"),
+        ("dq_rad_s", 500.0, "joint speed"),
+        ("quat_wxyz", 3.0, "quaternion"),
+    ],
 )
 def test_a_bad_state_latches_damping_on_that_step(m, tmp_path, field, value, why):
     def state(i):
@@ -83,10 +87,15 @@ class BrokenPolicy(GuardianPolicy):
         return d
 
 
-@pytest.mark.parametrize("kw, fault", [
-    ({"q": np.nan}, "bad_output"), ({"height": float("inf")}, "bad_output"), ({"q": 10.0}, "bad_output"),
-    ({"sleep_s": 0.03}, "late_inference"),
-])
+@pytest.mark.parametrize(
+    "kw, fault",
+    [
+        ({"q": np.nan}, "bad_output"),
+        ({"height": float("inf")}, "bad_output"),
+        ({"q": 10.0}, "bad_output"),
+        ({"sleep_s": 0.03}, "late_inference"),
+    ],
+)
 def test_bad_or_late_outputs_never_reach_the_motors(m, kw, fault):
     robot = ScriptedRobot(lambda i: standing_state(m, tick=20 * i))
     cfg = RuntimeCfg(inference_deadline_s=0.02 if "sleep_s" in kw else 0.5, fault_hold_s=0.1)

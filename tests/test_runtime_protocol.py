@@ -131,8 +131,9 @@ def test_bad_packets_on_the_link_never_become_commands_and_are_logged(m, tmp_pat
 def test_the_simulated_robot_runs_a_rollout_in_real_time(tmp_path):
     root = exported()[0]
     t0 = time.monotonic()
-    r = deploy_sim(root, "drop", 1, 0, tmp_path / "run.gyflog", tmp_path, RuntimeCfg(inference_deadline_s=0.5),
-                   randomize=False)
+    r = deploy_sim(
+        root, "drop", 1, 0, tmp_path / "run.gyflog", tmp_path, RuntimeCfg(inference_deadline_s=0.5), randomize=False
+    )
     wall = time.monotonic() - t0
     assert r.result.fault == "none" and r.sim_returncode == 0, r.result.message
     steps = read_log(tmp_path / "run.gyflog").steps
@@ -146,8 +147,16 @@ def test_the_simulated_robot_runs_a_rollout_in_real_time(tmp_path):
 
 
 def test_a_simulated_robot_that_goes_silent_is_caught_and_fails_the_run(tmp_path):
-    r = deploy_sim(exported()[0], "drop", 1, 0, tmp_path / "run.gyflog", None,
-                   RuntimeCfg(inference_deadline_s=0.5, fault_hold_s=0.1), stop_state_after_s=0.5)
+    r = deploy_sim(
+        exported()[0],
+        "drop",
+        1,
+        0,
+        tmp_path / "run.gyflog",
+        None,
+        RuntimeCfg(inference_deadline_s=0.5, fault_hold_s=0.1),
+        stop_state_after_s=0.5,
+    )
     assert r.result.fault == "stale_state" and not r.result.ok and "stale" in r.result.message
     steps = read_log(tmp_path / "run.gyflog").steps
     first = int(np.flatnonzero(steps["fault"] == FAULT_CODE["stale_state"])[0])

@@ -140,7 +140,11 @@ def test_rising_and_rolling_starts_span_the_path_between_modes():
 
 def test_train_plus_adds_standing_falls_to_the_paper_mix():
     """1/5 of train_plus starts on the hind feet (g along -x; train_standing_falls: 1/2), half pushed in the air, half struck."""
-    for name, struck, share in (("train_plus", True, 0.2), ("train_plus_noball", False, 0.2), ("train_standing_falls", True, 0.5)):
+    for name, struck, share in (
+        ("train_plus", True, 0.2),
+        ("train_plus_noball", False, 0.2),
+        ("train_standing_falls", True, 0.5),
+    ):
         sc = get_scenario(name)
         kin = Kinematics(sc.scene)
         st = sc.sample(kin, np.random.default_rng(8), 2000)
@@ -165,7 +169,7 @@ def test_drop_code_starts_near_upright_nose_up_with_the_code_joint_spread():
     st = get_scenario("drop_code").sample(kin, np.random.default_rng(3), 200)
     g = projected_gravity(st.qpos[:, 3:7])
     # pitch -90 deg +- 1.2 rad, roll +-1.2 rad: the trunk's forward axis points up (g_x < 0) in every start
-    assert (g[:, 0] < -np.cos(1.2) ** 2 + 1e-9).all() and g[:, 0].min() < -0.99
+    assert (g[:, 0] < -(np.cos(1.2) ** 2) + 1e-9).all() and g[:, 0].min() < -0.99
     q = st.qpos[:, 7:19].reshape(-1, 4, 3)
     np.testing.assert_array_equal(q[:, :, 0], 0.0)  # hips stay at q_avg's 0
     assert (q[:, :, 1] >= 0.5 * 2.4708 - 1e-9).all() and (q[:, :, 1] <= 1.5 * 2.4708 + 1e-9).all()

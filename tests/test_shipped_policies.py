@@ -10,7 +10,11 @@ from gyf.policy_store import shipped_policy_path
 from gyf.tasks.fall_env import EnvCfg
 
 # name -> (training scenario recorded in the policy, a scenario to smoke-test it on)
-SHIPPED = {"transition": ("train", "drop"), "recovery": ("train_recovery", "reversed"), "standing": ("train_standing", "standup")}
+SHIPPED = {
+    "transition": ("train", "drop"),
+    "recovery": ("train_recovery", "reversed"),
+    "standing": ("train_standing", "standup"),
+}
 
 
 @pytest.mark.parametrize("name", sorted(SHIPPED))

@@ -5,9 +5,14 @@ from gyf.evaluation.suite import reduction_table, suite_table
 def summary(controller, scenario, contact, jerk, net):
     stat = lambda m: {"mean": m, "std": 1.0}  # noqa: E731
     return {
-        "controller": controller, "scenario": scenario, "rollouts": 10, "unstable_resets": 0,
-        "peak_contact_force_n": stat(contact), "peak_base_jerk_m_s3": stat(jerk),
-        "peak_base_net_force_n": stat(net), "peak_base_acc_m_s2": stat(net / 5.0),
+        "controller": controller,
+        "scenario": scenario,
+        "rollouts": 10,
+        "unstable_resets": 0,
+        "peak_contact_force_n": stat(contact),
+        "peak_base_jerk_m_s3": stat(jerk),
+        "peak_base_net_force_n": stat(net),
+        "peak_base_acc_m_s2": stat(net / 5.0),
         "final_mode_fraction": {"regular": 0.5, "reversed": 0.25, "standing": 0.0, "none": 0.25},
     }
 

@@ -125,8 +125,19 @@ def test_unknown_config_key_in_train_config_file(tmp_path):
 def test_eval_with_a_trained_checkpoint(trained, tmp_path):
     _, report = trained
     code, lines = run_cli(
-        "eval", "--controller", "transition", "--checkpoint", str(report.checkpoint), "--scenario", "drop",
-        "--rollouts", "2", "--envs", "2", "--out", str(tmp_path),
+        "eval",
+        "--controller",
+        "transition",
+        "--checkpoint",
+        str(report.checkpoint),
+        "--scenario",
+        "drop",
+        "--rollouts",
+        "2",
+        "--envs",
+        "2",
+        "--out",
+        str(tmp_path),
     )
     assert code == 0, lines
     summary = json.loads((tmp_path / "summary.json").read_text())
@@ -138,9 +149,26 @@ def test_sigterm_saves_a_checkpoint_and_exits_cleanly(tmp_path):
     import time
 
     proc = subprocess.Popen(
-        [sys.executable, "-m", "gyf.cli", "train", "transition", "--task.num-envs", "8", "--task.episode-s", "0.2",
-         "--num-steps-per-env", "6", "--max-iterations", "100000", "--log-dir", str(tmp_path)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        [
+            sys.executable,
+            "-m",
+            "gyf.cli",
+            "train",
+            "transition",
+            "--task.num-envs",
+            "8",
+            "--task.episode-s",
+            "0.2",
+            "--num-steps-per-env",
+            "6",
+            "--max-iterations",
+            "100000",
+            "--log-dir",
+            str(tmp_path),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
     )
     progress = tmp_path / "progress.csv"
     deadline = time.time() + 120
@@ -158,8 +186,12 @@ def test_sigterm_saves_a_checkpoint_and_exits_cleanly(tmp_path):
 def test_init_from_copies_the_weights_restarts_the_count_and_resets_the_std(trained, tmp_path):
     _, report = trained
     cfg = TRAIN_CFGS["recovery"](
-        task=RecoveryTaskCfg(num_envs=8, episode_s=0.2), num_steps_per_env=6, max_iterations=1,
-        log_dir=tmp_path, init_from=report.checkpoint, init_std=0.35,
+        task=RecoveryTaskCfg(num_envs=8, episode_s=0.2),
+        num_steps_per_env=6,
+        max_iterations=1,
+        log_dir=tmp_path,
+        init_from=report.checkpoint,
+        init_std=0.35,
     )
     env, alg = build(cfg)
     init_weights(alg, report.checkpoint, 0.35)
@@ -242,15 +274,15 @@ def test_standing_episode_fails_once_it_tips_back_after_being_upright():
 
 def test_resume_keeps_the_checkpoints_contact_model(trained, tmp_path):
     """A run saved before `task.impratio` existed stepped impratio 100 and continues at 100; a newer one keeps its own."""
-    from gyf.cli import _train_default
+    from gyf.cli.train import train_default
 
     _, report = trained
     state = torch.load(report.checkpoint, weights_only=False)
     assert state["train_cfg"]["task"]["impratio"] == TINY.task.impratio == 10.0
-    _, cfg, _ = _train_default("transition", ["--resume", str(report.checkpoint)])
+    _, cfg, _ = train_default("transition", ["--resume", str(report.checkpoint)])
     assert cfg.task.impratio == 10.0
     del state["train_cfg"]["task"]["impratio"]
     old = tmp_path / "old.pt"
     torch.save(state, old)
-    _, cfg, rest = _train_default("transition", ["--resume", str(old), "--max-iterations", "5"])
+    _, cfg, rest = train_default("transition", ["--resume", str(old), "--max-iterations", "5"])
     assert cfg.task.impratio == 100.0 and cfg.resume == old and rest == ["--max-iterations", "5"]

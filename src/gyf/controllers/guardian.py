@@ -58,7 +58,12 @@ class Guardian:
     """
 
     def __init__(
-        self, num_envs: int, planner: PlannerFn, working: Controller, transition: Controller, recovery: Controller,
+        self,
+        num_envs: int,
+        planner: PlannerFn,
+        working: Controller,
+        transition: Controller,
+        recovery: Controller,
         name: str = "gyf",
     ):
         self.n = num_envs

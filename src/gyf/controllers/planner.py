@@ -32,7 +32,9 @@ CONTINUOUS = np.r_[np.arange(OBS_HISTORY_DIM), PREV_HEIGHT]
 MIN_STD = 1e-2  # a (nearly) constant input is centred, not blown up
 
 
-def planner_input(obs_history: np.ndarray, cmd: np.ndarray, prev_height_m: np.ndarray, prev_sigma: np.ndarray) -> np.ndarray:
+def planner_input(
+    obs_history: np.ndarray, cmd: np.ndarray, prev_height_m: np.ndarray, prev_sigma: np.ndarray
+) -> np.ndarray:
     """(n, 145) float32 from obs_history (n, 138), cmd (n,) int, prev_height_m (n,), prev_sigma (n,) int."""
     n = obs_history.shape[0]
     x = np.zeros((n, PLANNER_INPUT_DIM), dtype=np.float32)
@@ -91,7 +93,12 @@ class PlannerNet(nn.Module):
 
 def planner_record(net: PlannerNet, **info) -> dict:
     """The file format of a trained planner: weights, architecture and whatever describes the run."""
-    return {"state_dict": net.state_dict(), "hidden_dims": list(net.hidden_dims), "input_dim": PLANNER_INPUT_DIM, **info}
+    return {
+        "state_dict": net.state_dict(),
+        "hidden_dims": list(net.hidden_dims),
+        "input_dim": PLANNER_INPUT_DIM,
+        **info,
+    }
 
 
 def load_planner(path: Path) -> tuple[PlannerNet, dict]:
@@ -100,7 +107,9 @@ def load_planner(path: Path) -> tuple[PlannerNet, dict]:
     if not isinstance(data, dict) or "state_dict" not in data or "hidden_dims" not in data:
         raise PolicyLoadError(f"{str(path)!r} is not a gyf planner file")
     if data.get("input_dim") != PLANNER_INPUT_DIM:
-        raise PolicyLoadError(f"planner {str(path)!r} takes {data.get('input_dim')} inputs, the task has {PLANNER_INPUT_DIM}")
+        raise PolicyLoadError(
+            f"planner {str(path)!r} takes {data.get('input_dim')} inputs, the task has {PLANNER_INPUT_DIM}"
+        )
     net = PlannerNet(tuple(data["hidden_dims"]))
     try:
         net.load_state_dict(data["state_dict"], strict=True)

@@ -59,7 +59,9 @@ SETTLE_STEPS = 10
 INITIAL_HEIGHT_M = 0.30
 
 
-def update_cmd(cmd: np.ndarray, prev_sigma: np.ndarray, prev_height_m: np.ndarray, reversed_settled: np.ndarray) -> np.ndarray:
+def update_cmd(
+    cmd: np.ndarray, prev_sigma: np.ndarray, prev_height_m: np.ndarray, reversed_settled: np.ndarray
+) -> np.ndarray:
     """The step's command from the previous one, (n,) int each; once raised, cmd never goes back.
 
     prev_sigma: (n,) the previous step's skill; prev_height_m: (n,) the previous CoM height
@@ -121,7 +123,12 @@ class LabelStateMachine:
         self.air_steps[ids] = 0
 
     def step(
-        self, peak_acc_m_s2: np.ndarray, prev_height_m: np.ndarray, mode: np.ndarray, armed: np.ndarray, airborne: np.ndarray
+        self,
+        peak_acc_m_s2: np.ndarray,
+        prev_height_m: np.ndarray,
+        mode: np.ndarray,
+        armed: np.ndarray,
+        airborne: np.ndarray,
     ) -> Labels:
         """Labels of step k, all (n,).
 

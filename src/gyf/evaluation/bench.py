@@ -84,7 +84,9 @@ def raw_throughput(num_envs: int, steps: int, seed: int, nthread: int) -> float:
 
 
 def env_throughput(num_envs: int, seed: int, nthread: int) -> float:
-    res = run_rollouts("hold-regular", "drop", num_envs, seed, EnvCfg(num_envs=num_envs, nthread=nthread), show_progress=False)
+    res = run_rollouts(
+        "hold-regular", "drop", num_envs, seed, EnvCfg(num_envs=num_envs, nthread=nthread), show_progress=False
+    )
     steps = res.contact_series_n.shape[1]
     return num_envs * steps / res.wall_s
 

@@ -15,9 +15,7 @@ from matplotlib.patches import Rectangle  # noqa: E402
 Region = tuple[str, tuple[float, float], tuple[float, float]]
 
 
-def phase_plane_figure(
-    panels: dict[str, dict[str, np.ndarray]], regions: list[Region], out: Path, title: str
-) -> Path:
+def phase_plane_figure(panels: dict[str, dict[str, np.ndarray]], regions: list[Region], out: Path, title: str) -> Path:
     """One panel per controller, stacked: each start's mean trajectory (T, 2) = (mean thigh rad, g_z).
 
     panels: controller label -> start label -> (T, 2) curve; red dots mark starts, triangles ends,
@@ -29,8 +27,12 @@ def phase_plane_figure(
         for i, (label, gz_range, thigh_range) in enumerate(regions):
             ax.add_patch(
                 Rectangle(
-                    (thigh_range[0], gz_range[0]), thigh_range[1] - thigh_range[0], gz_range[1] - gz_range[0],
-                    color="0.5", alpha=0.15 + 0.05 * i, lw=0,
+                    (thigh_range[0], gz_range[0]),
+                    thigh_range[1] - thigh_range[0],
+                    gz_range[1] - gz_range[0],
+                    color="0.5",
+                    alpha=0.15 + 0.05 * i,
+                    lw=0,
                 )
             )
             ax.text(np.mean(thigh_range), gz_range[1] + 0.03, label, ha="center", va="bottom", fontsize=8, color="0.3")

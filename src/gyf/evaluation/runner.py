@@ -108,7 +108,11 @@ def run_rollouts(
     env = FallEnv(sc, cfg, seed)
     ctrl = make_controller(controller, batch, checkpoint, policies)
     stand_in = needs_stand_in(controller, sc.handover)
-    driver = HandoverController(ctrl, make_controller(working, batch, policies=policies), lambda: env.active) if stand_in else ctrl
+    driver = (
+        HandoverController(ctrl, make_controller(working, batch, policies=policies), lambda: env.active)
+        if stand_in
+        else ctrl
+    )
     steps = env.horizon_steps
     standup_steps = int(round(STANDUP_WITHIN_S / CONTROL_DT_S))
     stood_up = np.zeros(rollouts, dtype=bool)
@@ -126,7 +130,7 @@ def run_rollouts(
         ball_all = np.zeros((rollouts, steps + 1), dtype=bool)
     t0 = time.perf_counter()
     own = rollout_progress(show_progress)
-    with (own if progress is None else contextlib.nullcontext(progress)) as progress:
+    with own if progress is None else contextlib.nullcontext(progress) as progress:
         task = progress.add_task(f"{controller} on {scenario}", total=rollouts)
         for start in range(0, rollouts, batch):
             k = min(batch, rollouts - start)
@@ -239,7 +243,9 @@ def write_results(result: EvalResult, out_dir: Path) -> None:
         paper_keys = [f"paper_{k}" for k in METRIC_KEYS]
         w.writerow(["rollout", *METRIC_KEYS, *paper_keys, "peak_contact_body", "final_mode", "unstable"])
         for i in range(len(result.final_mode)):
-            vals = [_cell(result.peaks[k][i]) for k in METRIC_KEYS] + [_cell(result.paper_peaks[k][i]) for k in METRIC_KEYS]
+            vals = [_cell(result.peaks[k][i]) for k in METRIC_KEYS] + [
+                _cell(result.paper_peaks[k][i]) for k in METRIC_KEYS
+            ]
             body = peak_body_name(int(result.peak_contact_body[i]))
             w.writerow([i, *vals, body, MODE_NAMES[Mode(result.final_mode[i])], int(result.unstable[i])])
     (out_dir / "summary.json").write_text(json.dumps(result.summary, indent=2) + "\n")

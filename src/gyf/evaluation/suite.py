@@ -63,7 +63,9 @@ def reduction_table(summaries: list[dict], baseline: str = "damping") -> str:
     return "\n".join(lines) + "\n" if len(lines) > 2 else ""
 
 
-def suite(cfg: ReproduceCfg, controllers: tuple[str, ...], scenarios: tuple[str, ...], show_progress: bool = True) -> Path:
+def suite(
+    cfg: ReproduceCfg, controllers: tuple[str, ...], scenarios: tuple[str, ...], show_progress: bool = True
+) -> Path:
     """Run (or read back) the cells, write ``DIR/results.md`` and return its path."""
     files, _ = resolve_policies(cfg.policies)
     cells = [Cell(c, get_scenario(sc)) for sc in scenarios for c in controllers]

@@ -128,10 +128,7 @@ def go1_xml(scene: SceneCfg = SceneCfg()) -> str:
     stage = ""
     if scene.stage:
         h, s = STAGE_HEIGHT_M / 2, STAGE_HALF_SIZE_M
-        stage = (
-            f'    <geom name="stage" type="box" size="{s} {s} {h}" pos="{-s} 0 {h}"'
-            f' material="stage" {world_geom}/>'
-        )
+        stage = f'    <geom name="stage" type="box" size="{s} {s} {h}" pos="{-s} 0 {h}" material="stage" {world_geom}/>'
     ball = ""
     if scene.ball:
         ball = f"""    <body name="ball" pos="{_vec(BALL_PARK_POS)}" gravcomp="1">

@@ -32,8 +32,16 @@ class _NoisyStandingRobot:
         r = self.rng
         self.tick += 20
         quat = np.r_[1.0, r.uniform(-0.02, 0.02, 3)]
-        return RobotState(quat / np.linalg.norm(quat), r.uniform(-0.2, 0.2, 3), self.q + r.uniform(-0.01, 0.01, 12),
-                          r.uniform(-1.5, 1.5, 12), np.full(4, 30.0), self.tick, 0, time.monotonic())
+        return RobotState(
+            quat / np.linalg.norm(quat),
+            r.uniform(-0.2, 0.2, 3),
+            self.q + r.uniform(-0.01, 0.01, 12),
+            r.uniform(-1.5, 1.5, 12),
+            np.full(4, 30.0),
+            self.tick,
+            0,
+            time.monotonic(),
+        )
 
     def send(self, cmd) -> None:
         pass
@@ -55,7 +63,11 @@ class BenchResult:
 
     def table(self) -> str:
         rows = [f"guardian loop on core {self.core}, {self.steps} steps at 50 Hz: p50 / p99 / max (ms)"]
-        for name, v in (("loop period", self.period_ms), ("period jitter", self.jitter_ms), ("inference", self.inference_ms)):
+        for name, v in (
+            ("loop period", self.period_ms),
+            ("period jitter", self.jitter_ms),
+            ("inference", self.inference_ms),
+        ):
             rows.append(f"{name:14s} {v[0]:7.3f} {v[1]:7.3f} {v[2]:7.3f}")
         return "\n".join(rows)
 
@@ -78,5 +90,10 @@ def bench_guardian(guardian_dir: Path, steps: int = 10_000, core: int = 0) -> Be
     finally:
         os.sched_setaffinity(0, old)
     period = steps_log["loop_period_s"][1:].astype(np.float64)
-    return BenchResult(len(steps_log), core, _stats(period), _stats(np.abs(period - m.control_dt_s)),
-                       _stats(steps_log["inference_s"].astype(np.float64)))
+    return BenchResult(
+        len(steps_log),
+        core,
+        _stats(period),
+        _stats(np.abs(period - m.control_dt_s)),
+        _stats(steps_log["inference_s"].astype(np.float64)),
+    )

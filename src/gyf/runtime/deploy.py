@@ -29,14 +29,34 @@ class SimRun:
 
 
 def deploy_sim(
-    guardian_dir: Path, scenario: str, rollouts: int, seed: int, log: Path | None, out: Path | None,
-    cfg: RuntimeCfg = RuntimeCfg(), randomize: bool = True, noise: bool = True, stop_state_after_s: float | None = None,
+    guardian_dir: Path,
+    scenario: str,
+    rollouts: int,
+    seed: int,
+    log: Path | None,
+    out: Path | None,
+    cfg: RuntimeCfg = RuntimeCfg(),
+    randomize: bool = True,
+    noise: bool = True,
+    stop_state_after_s: float | None = None,
 ) -> SimRun:
     """Start ``python -m gyf.runtime.sim_robot`` and run the runtime against it until its last rollout (or a fault)."""
     m = load_manifest(guardian_dir)
     robot = UdpRobot(0, ("127.0.0.1", 0))
-    args = [sys.executable, "-u", "-m", "gyf.runtime.sim_robot", "--scenario", scenario, "--rollouts", str(rollouts),
-            "--seed", str(seed), "--runtime-port", str(robot.port)]
+    args = [
+        sys.executable,
+        "-u",
+        "-m",
+        "gyf.runtime.sim_robot",
+        "--scenario",
+        scenario,
+        "--rollouts",
+        str(rollouts),
+        "--seed",
+        str(seed),
+        "--runtime-port",
+        str(robot.port),
+    ]
     args += [] if randomize else ["--no-randomize"]
     args += [] if noise else ["--no-noise"]
     args += [] if stop_state_after_s is None else ["--stop-state-after-s", str(stop_state_after_s)]
@@ -46,7 +66,9 @@ def deploy_sim(
         line = proc.stdout.readline()  # "sim robot listening on 127.0.0.1:PORT"
         if not line.startswith("sim robot listening on"):
             proc.wait(timeout=SIM_START_TIMEOUT_S)
-            raise UserError(f"the simulated robot did not start: {(proc.stderr.read().strip().splitlines() or ['?'])[-1]}")
+            raise UserError(
+                f"the simulated robot did not start: {(proc.stderr.read().strip().splitlines() or ['?'])[-1]}"
+            )
         robot.robot_addr = ("127.0.0.1", int(line.rsplit(":", 1)[1]))
         result = run(robot, m, cfg, log)
         summary, code = None, None
@@ -65,8 +87,11 @@ def deploy_sim(
 
 def run_deploy_cmd(cmd) -> str:
     """``gyf deploy`` (a ``cli.DeployCmd``): run, then the report's lines; a fault raises ``RobotFault``."""
-    cfg = RuntimeCfg(inference_deadline_s=cmd.inference_deadline_ms / 1e3, duration_s=cmd.duration_s,
-                     contact_threshold=cmd.foot_force_threshold)
+    cfg = RuntimeCfg(
+        inference_deadline_s=cmd.inference_deadline_ms / 1e3,
+        duration_s=cmd.duration_s,
+        contact_threshold=cmd.foot_force_threshold,
+    )
     log = cmd.out / LOG_NAME
     if cmd.robot == "go1":
         from gyf.runtime.go1_robot import Go1Robot
@@ -79,8 +104,18 @@ def run_deploy_cmd(cmd) -> str:
             robot.close()
         summary = None
     else:
-        r = deploy_sim(cmd.guardian, cmd.scenario, cmd.rollouts, cmd.seed, log, cmd.out, cfg, cmd.randomize, cmd.noise,
-                       cmd.stop_state_after_s)
+        r = deploy_sim(
+            cmd.guardian,
+            cmd.scenario,
+            cmd.rollouts,
+            cmd.seed,
+            log,
+            cmd.out,
+            cfg,
+            cmd.randomize,
+            cmd.noise,
+            cmd.stop_state_after_s,
+        )
         result, summary = r.result, r.summary
     if not result.ok:
         raise RobotFault(f"{result.message}; damping held, exiting (log {log})")

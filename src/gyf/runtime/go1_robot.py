@@ -60,8 +60,13 @@ def fill_sdk_cmd(cmd, low_cmd) -> None:
     """Write a MotorCommand into an SDK ``LowCmd`` (motorCmd[i].q, dq, Kp, Kd, tau)."""
     for i in range(12):
         mc = low_cmd.motorCmd[i]
-        mc.q, mc.dq, mc.Kp, mc.Kd, mc.tau = (float(cmd.q[i]), float(cmd.dq[i]), float(cmd.kp[i]), float(cmd.kd[i]),
-                                             float(cmd.tau[i]))
+        mc.q, mc.dq, mc.Kp, mc.Kd, mc.tau = (
+            float(cmd.q[i]),
+            float(cmd.dq[i]),
+            float(cmd.kp[i]),
+            float(cmd.kd[i]),
+            float(cmd.tau[i]),
+        )
 
 
 class Go1Robot:

@@ -76,7 +76,12 @@ class Recording:
 
 
 def record_guardian(
-    guardian: str, scenario: str, num_envs: int, steps: int, seed: int, policies: Mapping[str, Path] | None = None,
+    guardian: str,
+    scenario: str,
+    num_envs: int,
+    steps: int,
+    seed: int,
+    policies: Mapping[str, Path] | None = None,
     noise: bool = True,
 ) -> Recording:
     """Step ``FallEnv`` with the torch Guardian ``guardian`` and record its inputs and outputs (one thread)."""
@@ -94,8 +99,14 @@ def record_guardian(
     rec: dict[str, list] = {k: [] for k in ("obs_history", "choice", "cmd", "height_m", "q_target", "kp_scale")}
     for _ in range(steps):
         cmd = g.act(obs)
-        for k, v in (("obs_history", obs), ("choice", g.last_choice), ("cmd", g.cmd), ("height_m", g.height_est_m),
-                     ("q_target", cmd.q_target), ("kp_scale", cmd.kp_scale)):
+        for k, v in (
+            ("obs_history", obs),
+            ("choice", g.last_choice),
+            ("cmd", g.cmd),
+            ("height_m", g.height_est_m),
+            ("q_target", cmd.q_target),
+            ("kp_scale", cmd.kp_scale),
+        ):
             rec[k].append(np.array(v, copy=True))
         obs = env.step(cmd).obs_history
     return Recording(planner_x=np.concatenate(xs), **{k: np.stack(v) for k, v in rec.items()})
@@ -124,8 +135,15 @@ def _to_onnx(model: torch.nn.Module, dummy: torch.Tensor, out: Path, inp: str, o
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FutureWarning)
         torch.onnx.export(
-            model, (dummy,), str(out), input_names=[inp], output_names=outs,
-            dynamic_shapes=({0: torch.export.Dim("batch", min=1)},), opset_version=18, dynamo=True, verbose=False,
+            model,
+            (dummy,),
+            str(out),
+            input_names=[inp],
+            output_names=outs,
+            dynamic_shapes=({0: torch.export.Dim("batch", min=1)},),
+            opset_version=18,
+            dynamo=True,
+            verbose=False,
         )
 
 
@@ -153,43 +171,74 @@ def manifest_data(guardian: str, controllers: list[dict], planner_file: str, pla
             "obs_dim": ob.OBS_DIM,
             "history": ob.HISTORY,
             "layout": {
-                "ang_vel": _sl(ob.ANG_VEL), "joint_pos": _sl(ob.JOINT_POS), "joint_vel": _sl(ob.JOINT_VEL),
-                "gravity": _sl(ob.GRAVITY), "foot_contact": _sl(ob.FOOT_CONTACT), "last_action": _sl(ob.LAST_ACTION),
+                "ang_vel": _sl(ob.ANG_VEL),
+                "joint_pos": _sl(ob.JOINT_POS),
+                "joint_vel": _sl(ob.JOINT_VEL),
+                "gravity": _sl(ob.GRAVITY),
+                "foot_contact": _sl(ob.FOOT_CONTACT),
+                "last_action": _sl(ob.LAST_ACTION),
             },
             "scales": {k: 1.0 for k in ("ang_vel", "joint_pos", "joint_vel", "gravity", "foot_contact", "last_action")},
             "foot_contact_threshold_n": ob.FOOT_CONTACT_THRESHOLD_N,
         },
         "planner": {
-            "file": planner_file, "sha256": planner_sha, "input_dim": PLANNER_INPUT_DIM,
-            "cmd_start": CMD.start, "prev_height": PREV_HEIGHT, "prev_skill_start": PREV_SIGMA.start,
-            "initial_height_m": rules.INITIAL_HEIGHT_M, "fresh_height_passes": FRESH_HEIGHT_PASSES,
+            "file": planner_file,
+            "sha256": planner_sha,
+            "input_dim": PLANNER_INPUT_DIM,
+            "cmd_start": CMD.start,
+            "prev_height": PREV_HEIGHT,
+            "prev_skill_start": PREV_SIGMA.start,
+            "initial_height_m": rules.INITIAL_HEIGHT_M,
+            "fresh_height_passes": FRESH_HEIGHT_PASSES,
         },
         "rules": {
-            "low_height_m": rules.LOW_HEIGHT_M, "settle_steps": rules.SETTLE_STEPS,
-            "reversed_gz_min": th.gz_flat, "reversed_max_ang_speed_rad_s": th.max_ang_speed_rad_s, "contact_on": 0.5,
+            "low_height_m": rules.LOW_HEIGHT_M,
+            "settle_steps": rules.SETTLE_STEPS,
+            "reversed_gz_min": th.gz_flat,
+            "reversed_max_ang_speed_rad_s": th.max_ang_speed_rad_s,
+            "contact_on": 0.5,
         },
         "controllers": controllers,
         "limits": {
-            "target_lower_rad": c.TARGET_LOWER_RAD.tolist(), "target_upper_rad": c.TARGET_UPPER_RAD.tolist(),
-            "joint_lower_rad": c.JOINT_LOWER_RAD.tolist(), "joint_upper_rad": c.JOINT_UPPER_RAD.tolist(),
-            "torque_limit_nm": c.TORQUE_LIMITS_NM.tolist(), "speed_limit_rad_s": c.SPEED_LIMITS_RAD_S.tolist(),
-            "obs_joint_margin_rad": OBS_JOINT_MARGIN_RAD, "obs_max_ang_vel_rad_s": OBS_MAX_ANG_VEL_RAD_S,
-            "obs_max_joint_vel_rad_s": OBS_MAX_JOINT_VEL_RAD_S, "quat_norm_tolerance": QUAT_NORM_TOLERANCE,
+            "target_lower_rad": c.TARGET_LOWER_RAD.tolist(),
+            "target_upper_rad": c.TARGET_UPPER_RAD.tolist(),
+            "joint_lower_rad": c.JOINT_LOWER_RAD.tolist(),
+            "joint_upper_rad": c.JOINT_UPPER_RAD.tolist(),
+            "torque_limit_nm": c.TORQUE_LIMITS_NM.tolist(),
+            "speed_limit_rad_s": c.SPEED_LIMITS_RAD_S.tolist(),
+            "obs_joint_margin_rad": OBS_JOINT_MARGIN_RAD,
+            "obs_max_ang_vel_rad_s": OBS_MAX_ANG_VEL_RAD_S,
+            "obs_max_joint_vel_rad_s": OBS_MAX_JOINT_VEL_RAD_S,
+            "quat_norm_tolerance": QUAT_NORM_TOLERANCE,
             "height_range_m": list(HEIGHT_RANGE_M),
         },
         "nominal_q_rad": {m.name.lower(): NOMINAL[m].q.tolist() for m in NOMINAL},
         "action_maps": {
-            "half_range": {"default": ACTION_DEFAULT_RAD.tolist(), "scale": ACTION_SCALE_RAD.tolist(),
-                           "lower": c.JOINT_LOWER_RAD.tolist(), "upper": c.JOINT_UPPER_RAD.tolist()},
-            "offset": {"default": Q_AVG_RAD.tolist(), "scale": [1.0] * 12,
-                       "lower": c.TARGET_LOWER_RAD.tolist(), "upper": c.TARGET_UPPER_RAD.tolist()},
+            "half_range": {
+                "default": ACTION_DEFAULT_RAD.tolist(),
+                "scale": ACTION_SCALE_RAD.tolist(),
+                "lower": c.JOINT_LOWER_RAD.tolist(),
+                "upper": c.JOINT_UPPER_RAD.tolist(),
+            },
+            "offset": {
+                "default": Q_AVG_RAD.tolist(),
+                "scale": [1.0] * 12,
+                "lower": c.TARGET_LOWER_RAD.tolist(),
+                "upper": c.TARGET_UPPER_RAD.tolist(),
+            },
         },
     }
 
 
 def export_guardian(
-    out: Path, guardian: str = "gyf", policies: Mapping[str, Path] | None = None, scenario: str = "drop",
-    check_envs: int = 8, check_steps: int = 100, seed: int = 0, recording: Recording | None = None,
+    out: Path,
+    guardian: str = "gyf",
+    policies: Mapping[str, Path] | None = None,
+    scenario: str = "drop",
+    check_envs: int = 8,
+    check_steps: int = 100,
+    seed: int = 0,
+    recording: Recording | None = None,
 ) -> tuple[Path, list[Check]]:
     """Write ``out``/{planner,working,transition,recovery}.onnx and manifest.json; returns the manifest and the checks.
 
@@ -204,7 +253,9 @@ def export_guardian(
     checks: list[Check] = []
 
     net, _ = load_planner(files.get("planner") or shipped_policy_path("planner"))
-    _to_onnx(_PlannerGraph(net).eval(), torch.zeros(1, PLANNER_INPUT_DIM), out / "planner.onnx", "x", ["logits", "height_m"])
+    _to_onnx(
+        _PlannerGraph(net).eval(), torch.zeros(1, PLANNER_INPUT_DIM), out / "planner.onnx", "x", ["logits", "height_m"]
+    )
     with torch.inference_mode():
         lt, ht = (t.numpy() for t in net(torch.from_numpy(rec.planner_x)))
     lo, ho = _session(out / "planner.onnx").run(None, {"x": rec.planner_x})
@@ -215,10 +266,14 @@ def export_guardian(
     slots = []
     for skill, name in zip(SKILLS, (spec.working, spec.transition, spec.recovery)):
         if name == "damping":
-            slots.append({"skill": skill, "name": name, "kind": "damping", "file": None, "sha256": None, "action_space": None})
+            slots.append(
+                {"skill": skill, "name": name, "kind": "damping", "file": None, "sha256": None, "action_space": None}
+            )
             continue
         if name not in LEARNED:
-            raise UserError(f"guardian {guardian!r} uses {name!r} as its {skill} controller; only learned policies and damping export")
+            raise UserError(
+                f"guardian {guardian!r} uses {name!r} as its {skill} controller; only learned policies and damping export"
+            )
         actor, info = load_actor(files.get(name) or shipped_policy_path(name))
         space = policy_action_space(info)
         model = JointTargetPolicy(actor, space).eval()
@@ -228,7 +283,15 @@ def export_guardian(
             expected = model(torch.from_numpy(history)).numpy()
         got = _session(out / file).run(None, {"obs_history": history})[0]
         checks.append(Check(file, len(history), float(np.abs(got - expected).max())))
-        slots.append({"skill": skill, "name": name, "kind": "policy", "file": file, "sha256": sha256_file(out / file),
-                      "action_space": space})
+        slots.append(
+            {
+                "skill": skill,
+                "name": name,
+                "kind": "policy",
+                "file": file,
+                "sha256": sha256_file(out / file),
+                "action_space": space,
+            }
+        )
     manifest = write_manifest(out, manifest_data(guardian, slots, "planner.onnx", sha256_file(out / "planner.onnx")))
     return manifest, checks

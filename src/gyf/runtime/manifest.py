@@ -183,18 +183,30 @@ def load_manifest(root: Path) -> Manifest:
             damping_kp=float(d["pd"]["damping_kp"]),
             damping_kd=float(d["pd"]["damping_kd"]),
             obs=ObsLayout(
-                obs_dim=o["obs_dim"], history=o["history"], scales=dict(o["scales"]),
+                obs_dim=o["obs_dim"],
+                history=o["history"],
+                scales=dict(o["scales"]),
                 foot_contact_threshold_n=float(o["foot_contact_threshold_n"]),
-                **{k: tuple(o["layout"][k]) for k in ("ang_vel", "joint_pos", "joint_vel", "gravity", "foot_contact", "last_action")},
+                **{
+                    k: tuple(o["layout"][k])
+                    for k in ("ang_vel", "joint_pos", "joint_vel", "gravity", "foot_contact", "last_action")
+                },
             ),
             planner=PlannerSpec(**p),
             rules=Rules(**r),
             controllers=tuple(ControllerSpec(**c) for c in d["controllers"]),
             limits=Limits(
-                **{k: _arr(lim[k]) for k in (
-                    "target_lower_rad", "target_upper_rad", "joint_lower_rad", "joint_upper_rad",
-                    "torque_limit_nm", "speed_limit_rad_s",
-                )},
+                **{
+                    k: _arr(lim[k])
+                    for k in (
+                        "target_lower_rad",
+                        "target_upper_rad",
+                        "joint_lower_rad",
+                        "joint_upper_rad",
+                        "torque_limit_nm",
+                        "speed_limit_rad_s",
+                    )
+                },
                 obs_joint_margin_rad=float(lim["obs_joint_margin_rad"]),
                 obs_max_ang_vel_rad_s=float(lim["obs_max_ang_vel_rad_s"]),
                 obs_max_joint_vel_rad_s=float(lim["obs_max_joint_vel_rad_s"]),
@@ -215,5 +227,7 @@ def load_manifest(root: Path) -> Manifest:
             raise ManifestError(f"{str(f)!r} listed in the manifest is missing")
         got = sha256_file(f)
         if got != digest:
-            raise ManifestError(f"{str(f)!r} has sha256 {got[:12]}…, the manifest expects {digest[:12]}…: not the exported file")
+            raise ManifestError(
+                f"{str(f)!r} has sha256 {got[:12]}…, the manifest expects {digest[:12]}…: not the exported file"
+            )
     return m

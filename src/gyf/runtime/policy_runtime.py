@@ -130,7 +130,7 @@ class GuardianPolicy:
     def _plan(self) -> tuple[np.ndarray, float]:
         p = self.m.planner
         x = self._x
-        x[0, self._h.shape[1]:] = 0.0
+        x[0, self._h.shape[1] :] = 0.0
         x[0, : self._h.shape[1]] = self._h[0]
         x[0, p.cmd_start + self.cmd] = 1.0
         x[0, p.prev_height] = self.height_m
@@ -146,9 +146,11 @@ class GuardianPolicy:
             for _ in range(m.planner.fresh_height_passes):
                 self.height_m = self._plan()[1]
             self.fresh = False
-        o = obs_history[-m.obs.obs_dim:]
+        o = obs_history[-m.obs.obs_dim :]
         self.reversed_steps = self.reversed_steps + 1 if reversed_in_obs(o, m) else 0
-        self.cmd = update_cmd(self.cmd, self.last_choice, self.height_m, self.reversed_steps >= m.rules.settle_steps, m.rules)
+        self.cmd = update_cmd(
+            self.cmd, self.last_choice, self.height_m, self.reversed_steps >= m.rules.settle_steps, m.rules
+        )
         logits, self.height_m = self._plan()
         self.last_choice = int(np.argmax(logits))
         self.fell |= self.last_choice == TRANSITION

@@ -88,15 +88,18 @@ def _seal(body: bytes) -> bytes:
 
 def encode_cmd(seq: int, state_tick: int, q, dq, kp, kd, tau, fall_over: bool = False) -> bytes:
     motors = np.stack([q, dq, kp, kd, tau], axis=1).astype(np.float32).reshape(-1)
-    head = _CMD_HEAD.pack(CMD_MAGIC, VERSION, FLAG_FALL_OVER if fall_over else 0, seq & 0xFFFFFFFF, state_tick & 0xFFFFFFFF)
+    head = _CMD_HEAD.pack(
+        CMD_MAGIC, VERSION, FLAG_FALL_OVER if fall_over else 0, seq & 0xFFFFFFFF, state_tick & 0xFFFFFFFF
+    )
     return _seal(head + _CMD_BODY.pack(*motors))
 
 
 def encode_state(seq: int, s: RobotState, accel_b=np.zeros(3), tau_est=np.zeros(12)) -> bytes:
     motors = np.stack([s.q_rad, s.dq_rad_s, tau_est], axis=1).reshape(-1)
     body = np.concatenate([s.quat_wxyz, s.gyro_rad_s, accel_b, motors, s.foot_force]).astype(np.float32)
-    head = _STATE_HEAD.pack(STATE_MAGIC, VERSION, FLAG_DONE if s.done else 0, seq & 0xFFFFFFFF, s.tick & 0xFFFFFFFF,
-                            s.episode & 0xFFFFFFFF)
+    head = _STATE_HEAD.pack(
+        STATE_MAGIC, VERSION, FLAG_DONE if s.done else 0, seq & 0xFFFFFFFF, s.tick & 0xFFFFFFFF, s.episode & 0xFFFFFFFF
+    )
     return _seal(head + _STATE_BODY.pack(*body))
 
 
@@ -128,8 +131,17 @@ def decode_state(buf: bytes, received_s: float = 0.0) -> StatePacket:
     _, _, flags, seq, tick, episode = _STATE_HEAD.unpack_from(body)
     v = np.array(_STATE_BODY.unpack_from(body, _STATE_HEAD.size), dtype=np.float64)
     motors = v[10:46].reshape(12, 3)
-    s = RobotState(v[0:4], v[4:7], motors[:, 0].copy(), motors[:, 1].copy(), v[46:50], tick, episode, received_s,
-                   bool(flags & FLAG_DONE))
+    s = RobotState(
+        v[0:4],
+        v[4:7],
+        motors[:, 0].copy(),
+        motors[:, 1].copy(),
+        v[46:50],
+        tick,
+        episode,
+        received_s,
+        bool(flags & FLAG_DONE),
+    )
     return StatePacket(seq, s, v[7:10], motors[:, 2].copy())
 
 

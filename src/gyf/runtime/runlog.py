@@ -15,37 +15,47 @@ import numpy as np
 
 LOG_FORMAT = "gyf-runlog-1"
 # Why a step was not driven by the guardian (0: it was). Latched faults hold damping until a restart.
-FAULTS = {0: "none", 1: "stale_state", 2: "bad_state", 3: "bad_output", 4: "late_inference", 5: "stop_signal", 6: "no_state"}
+FAULTS = {
+    0: "none",
+    1: "stale_state",
+    2: "bad_state",
+    3: "bad_output",
+    4: "late_inference",
+    5: "stop_signal",
+    6: "no_state",
+}
 FAULT_CODE = {v: k for k, v in FAULTS.items()}
 
-STEP_DTYPE = np.dtype([
-    ("t_s", "<f8"),  # since the loop started (monotonic)
-    ("step", "<i8"),
-    ("episode", "<i4"),
-    ("tick", "<u4"),
-    ("state_age_s", "<f4"),
-    ("quat_wxyz", "<f4", 4),
-    ("gyro_rad_s", "<f4", 3),
-    ("q_rad", "<f4", 12),
-    ("dq_rad_s", "<f4", 12),
-    ("foot_force", "<f4", 4),
-    ("obs", "<f4", 46),
-    ("choice", "i1"),  # -1: damping by the safety layer
-    ("cmd", "i1"),
-    ("height_m", "<f4"),
-    ("logits", "<f4", 3),
-    ("q_target_rad", "<f4", 12),
-    ("kp", "<f4"),
-    ("kd", "<f4"),
-    ("fault", "i1"),  # FAULTS
-    ("loop_period_s", "<f4"),  # since the previous step started
-    ("inference_s", "<f4"),
-    ("step_compute_s", "<f4"),  # state read to command sent
-    # Cumulative counts of packets the robot link rejected, never turned into commands.
-    ("bad_packets", "<u4"),
-    ("bad_checksums", "<u4"),
-    ("out_of_order", "<u4"),
-])
+STEP_DTYPE = np.dtype(
+    [
+        ("t_s", "<f8"),  # since the loop started (monotonic)
+        ("step", "<i8"),
+        ("episode", "<i4"),
+        ("tick", "<u4"),
+        ("state_age_s", "<f4"),
+        ("quat_wxyz", "<f4", 4),
+        ("gyro_rad_s", "<f4", 3),
+        ("q_rad", "<f4", 12),
+        ("dq_rad_s", "<f4", 12),
+        ("foot_force", "<f4", 4),
+        ("obs", "<f4", 46),
+        ("choice", "i1"),  # -1: damping by the safety layer
+        ("cmd", "i1"),
+        ("height_m", "<f4"),
+        ("logits", "<f4", 3),
+        ("q_target_rad", "<f4", 12),
+        ("kp", "<f4"),
+        ("kd", "<f4"),
+        ("fault", "i1"),  # FAULTS
+        ("loop_period_s", "<f4"),  # since the previous step started
+        ("inference_s", "<f4"),
+        ("step_compute_s", "<f4"),  # state read to command sent
+        # Cumulative counts of packets the robot link rejected, never turned into commands.
+        ("bad_packets", "<u4"),
+        ("bad_checksums", "<u4"),
+        ("out_of_order", "<u4"),
+    ]
+)
 
 
 class RunLog:
@@ -87,6 +97,6 @@ def read_log(path: Path) -> Log:
     header = json.loads(data[:nl])
     if header.get("format") != LOG_FORMAT:
         raise ValueError(f"{str(path)!r} is not a gyf run log")
-    body = data[nl + 1:]
+    body = data[nl + 1 :]
     n = len(body) // STEP_DTYPE.itemsize
     return Log(header["meta"], np.frombuffer(body[: n * STEP_DTYPE.itemsize], dtype=STEP_DTYPE))

@@ -102,7 +102,9 @@ class RunResult:
 def damping_command(m: Manifest, q_now: np.ndarray, state_tick: int = 0) -> MotorCommand:
     """Kp 0, Kd 0.5 on every motor, the target the measured pose (the project's DampingController)."""
     z = np.zeros(12)
-    return MotorCommand(q_now.copy(), z, np.full(12, m.damping_kp), np.full(12, m.damping_kd), z.copy(), state_tick=state_tick)
+    return MotorCommand(
+        q_now.copy(), z, np.full(12, m.damping_kp), np.full(12, m.damping_kd), z.copy(), state_tick=state_tick
+    )
 
 
 def state_fault(s: RobotState, m: Manifest) -> str | None:
@@ -130,7 +132,9 @@ def decision_fault(d: Decision, m: Manifest) -> str | None:
         return f"planner height estimate {d.height_m:.2f} m out of range"
     # The graphs clip to this range themselves: a target past it is a broken file, not a pose.
     lim = m.limits
-    if ((d.q_target < lim.target_lower_rad - TARGET_SLACK_RAD) | (d.q_target > lim.target_upper_rad + TARGET_SLACK_RAD)).any():
+    if (
+        (d.q_target < lim.target_lower_rad - TARGET_SLACK_RAD) | (d.q_target > lim.target_upper_rad + TARGET_SLACK_RAD)
+    ).any():
         return "joint target outside the range the robot accepts"
     return None
 
@@ -162,14 +166,23 @@ def _sleep_until(t: float) -> None:
         time.sleep(dt)
 
 
-def run(robot: Robot, m: Manifest, cfg: RuntimeCfg = RuntimeCfg(), log_path: Path | None = None,
-        policy: GuardianPolicy | None = None) -> RunResult:
+def run(
+    robot: Robot,
+    m: Manifest,
+    cfg: RuntimeCfg = RuntimeCfg(),
+    log_path: Path | None = None,
+    policy: GuardianPolicy | None = None,
+) -> RunResult:
     """The loop until a stop signal, ``cfg.duration_s``, the robot's last rollout, or a fault (see the module doc)."""
     policy = policy or GuardianPolicy(m)
     period = m.control_dt_s
     lay = m.obs
     threshold = lay.foot_contact_threshold_n if cfg.contact_threshold is None else cfg.contact_threshold
-    log = RunLog(log_path, {"manifest": str(m.root), "guardian": m.guardian, "control_dt_s": period}) if log_path else None
+    log = (
+        RunLog(log_path, {"manifest": str(m.root), "guardian": m.guardian, "control_dt_s": period})
+        if log_path
+        else None
+    )
     history = np.zeros((lay.history, lay.obs_dim))
     last_action = np.zeros(12)
     episode: int | None = None
@@ -201,9 +214,13 @@ def run(robot: Robot, m: Manifest, cfg: RuntimeCfg = RuntimeCfg(), log_path: Pat
                         if t0 - t_start > cfg.wait_first_state_s:
                             fault, message = "no_state", f"no robot state within {cfg.wait_first_state_s:.1f} s"
                     elif t0 - s.received_s > cfg.stale_periods * period:
-                        fault, message = "stale_state", (
-                            f"robot state stale for {1e3 * (t0 - s.received_s):.0f} ms at step {step} "
-                            f"(limit {1e3 * cfg.stale_periods * period:.0f} ms)")
+                        fault, message = (
+                            "stale_state",
+                            (
+                                f"robot state stale for {1e3 * (t0 - s.received_s):.0f} ms at step {step} "
+                                f"(limit {1e3 * cfg.stale_periods * period:.0f} ms)"
+                            ),
+                        )
                     elif (why := state_fault(s, m)) is not None:
                         fault, message = "bad_state", f"{why} at step {step}"
                     if fault == "none" and s is not None:
@@ -221,9 +238,13 @@ def run(robot: Robot, m: Manifest, cfg: RuntimeCfg = RuntimeCfg(), log_path: Pat
                         if (why := decision_fault(d, m)) is not None:
                             fault, message = "bad_output", f"{why} at step {step}"
                         elif inference > cfg.inference_deadline_s:
-                            fault, message = "late_inference", (
-                                f"inference took {1e3 * inference:.1f} ms at step {step} "
-                                f"(deadline {1e3 * cfg.inference_deadline_s:.1f} ms)")
+                            fault, message = (
+                                "late_inference",
+                                (
+                                    f"inference took {1e3 * inference:.1f} ms at step {step} "
+                                    f"(deadline {1e3 * cfg.inference_deadline_s:.1f} ms)"
+                                ),
+                            )
                     if fault != "none":
                         fault_t = t0
                 if s is not None:
@@ -231,15 +252,30 @@ def run(robot: Robot, m: Manifest, cfg: RuntimeCfg = RuntimeCfg(), log_path: Pat
                 tick = s.tick if s is not None else 0
                 if fault == "none" and d is not None:
                     q = np.clip(d.q_target, m.limits.target_lower_rad, m.limits.target_upper_rad)
-                    cmd = MotorCommand(q, np.zeros(12), np.full(12, d.kp), np.full(12, d.kd), np.zeros(12), d.fall_over, tick)
+                    cmd = MotorCommand(
+                        q, np.zeros(12), np.full(12, d.kp), np.full(12, d.kd), np.zeros(12), d.fall_over, tick
+                    )
                     last_action = q
                 else:  # with Kp 0 the target does not matter: damping is safe even before the first state
                     cmd = damping_command(m, q_hold, tick)
                 robot.send(cmd)
                 t1 = time.monotonic()
                 if rec is not None:
-                    _record(rec, t0 - t_start, step, s, t0, history[-1], d, cmd, fault, t0 - t_prev, inference, t1 - t0,
-                            robot.link_faults())
+                    _record(
+                        rec,
+                        t0 - t_start,
+                        step,
+                        s,
+                        t0,
+                        history[-1],
+                        d,
+                        cmd,
+                        fault,
+                        t0 - t_prev,
+                        inference,
+                        t1 - t0,
+                        robot.link_faults(),
+                    )
                     log.write()
                 step += 1
                 t_prev = t0
@@ -272,4 +308,3 @@ def _record(rec, t_s, step, s, now, obs, d, cmd, fault, period, inference, compu
     rec["q_target_rad"], rec["kp"], rec["kd"] = cmd.q, cmd.kp[0], cmd.kd[0]
     rec["loop_period_s"], rec["inference_s"], rec["step_compute_s"] = period, inference, compute
     rec["bad_packets"], rec["bad_checksums"], rec["out_of_order"] = link
-

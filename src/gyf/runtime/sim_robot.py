@@ -74,8 +74,14 @@ def _small_rotation(rng: np.random.Generator, half_width: float) -> np.ndarray:
 def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     w1, x1, y1, z1 = a
     w2, x2, y2, z2 = b
-    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+    return np.array(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ]
+    )
 
 
 class SimGo1:
@@ -176,7 +182,9 @@ class SimGo1:
             self._disturb()
         if self.sim.has_ball:
             self._update_ball(any(b["ball"]))
-        self.acc.update(kinematic_acc(acc), body.sum(axis=-1), np.array([(was_active or self.active) and self.falling]), body)
+        self.acc.update(
+            kinematic_acc(acc), body.sum(axis=-1), np.array([(was_active or self.active) and self.falling]), body
+        )
         for v in b.values():
             v.clear()
 
@@ -224,7 +232,12 @@ class SimGo1:
 
 def _summary(rows: list[dict], cfg: SimRobotCfg, wall_s: float, max_lag_s: float) -> dict:
     ok = [r for r in rows if not r["unstable"]]
-    out: dict = {"controller": "gyf (deployed runtime)", "scenario": cfg.scenario, "rollouts": len(rows), "seed": cfg.seed}
+    out: dict = {
+        "controller": "gyf (deployed runtime)",
+        "scenario": cfg.scenario,
+        "rollouts": len(rows),
+        "seed": cfg.seed,
+    }
     for k in METRIC_KEYS:
         v = np.array([r[k] for r in ok])
         out[k] = {"mean": float(v.mean()) if v.size else None, "std": float(v.std()) if v.size else None}
@@ -279,7 +292,10 @@ def serve(cfg: SimRobotCfg) -> dict:
         t_next = time.monotonic()
         while not robot.done:
             robot.step()
-            if cfg.stop_state_after_s is None or (robot.tick - robot.start_tick) * PHYSICS_DT_S < cfg.stop_state_after_s:
+            if (
+                cfg.stop_state_after_s is None
+                or (robot.tick - robot.start_tick) * PHYSICS_DT_S < cfg.stop_state_after_s
+            ):
                 publish(episode)
             receive()
             t_next += PHYSICS_DT_S
@@ -320,8 +336,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--stop-state-after-s", type=float, default=None)
     ap.add_argument("--out", type=Path, default=None)
     a = ap.parse_args(argv)
-    cfg = SimRobotCfg(a.scenario, a.rollouts, a.seed, not a.no_randomize, not a.no_noise, a.port, a.runtime_port,
-                      a.stop_state_after_s, a.out)
+    cfg = SimRobotCfg(
+        a.scenario,
+        a.rollouts,
+        a.seed,
+        not a.no_randomize,
+        not a.no_noise,
+        a.port,
+        a.runtime_port,
+        a.stop_state_after_s,
+        a.out,
+    )
     summary = serve(cfg)
     print(json.dumps(summary), flush=True)
     return 0

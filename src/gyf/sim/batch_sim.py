@@ -86,8 +86,7 @@ class BatchSim:
         delay_substeps = cfg.action_delay_s / PHYSICS_DT_S
         if cfg.action_delay_s < 0 or abs(delay_substeps - round(delay_substeps)) > 1e-9:
             raise ValueError(
-                f"action_delay_s must be a non-negative multiple of {PHYSICS_DT_S} s, "
-                f"got {cfg.action_delay_s}"
+                f"action_delay_s must be a non-negative multiple of {PHYSICS_DT_S} s, got {cfg.action_delay_s}"
             )
         if cfg.jacobian not in JACOBIANS:
             raise ValueError(f"jacobian must be one of {', '.join(JACOBIANS)}, got {cfg.jacobian!r}")
@@ -123,9 +122,7 @@ class BatchSim:
         self._kp_scales = np.ones((self._history_len, self.n))
         self._kd_scales = np.ones((self._history_len, self.n))
         # Substep j of a step uses the action issued at (j - delay) substeps.
-        self._ctrl_slot = np.array(
-            [math.ceil((self.delay_substeps - j) / SUBSTEPS) for j in range(SUBSTEPS)]
-        )
+        self._ctrl_slot = np.array([math.ceil((self.delay_substeps - j) / SUBSTEPS) for j in range(SUBSTEPS)])
         self._ctrl = np.zeros((self.n, SUBSTEPS, c.NUM_JOINTS))
         self._warn_total = np.zeros(self.n, dtype=np.int64)
 
@@ -203,7 +200,9 @@ class BatchSim:
         self._bias[ids, :, 2] = -kd
 
     # --- stepping ---------------------------------------------------------------
-    def step(self, action: np.ndarray, kp_scale: np.ndarray | None = None, kd_scale: np.ndarray | None = None) -> StepRecord:
+    def step(
+        self, action: np.ndarray, kp_scale: np.ndarray | None = None, kd_scale: np.ndarray | None = None
+    ) -> StepRecord:
         """Advance every simulation by one control step.
 
         action: (n, 12) joint targets (rad), clipped to the PD target range (c.TARGET_*).

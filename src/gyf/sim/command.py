@@ -27,8 +27,11 @@ def mix_commands(use_first: np.ndarray, first: PDCommand, second: PDCommand) -> 
         kd = None
     else:
         ones = np.ones(len(use_first))
-        kd = np.where(use_first, ones if first.kd_scale is None else first.kd_scale,
-                      ones if second.kd_scale is None else second.kd_scale)
+        kd = np.where(
+            use_first,
+            ones if first.kd_scale is None else first.kd_scale,
+            ones if second.kd_scale is None else second.kd_scale,
+        )
     return PDCommand(
         q_target=np.where(use_first[:, None], first.q_target, second.q_target),
         kp_scale=np.where(use_first, first.kp_scale, second.kp_scale),

@@ -26,7 +26,8 @@ from gyf.tasks.observations import (
     projected_gravity,
 )
 from gyf.tasks.scenarios import Scenario
-from gyf.tasks.starts import ball_launch, code_ball_launch, horizontal_dirs
+from gyf.tasks.starts import ball_launch, horizontal_dirs
+from gyf.tasks.starts_code import code_ball_launch
 
 # A ball that has not touched the robot by then has missed it and is taken away.
 BALL_TIMEOUT_S = 1.0
@@ -65,7 +66,9 @@ class FallEnv:
         self.cfg = cfg
         self.n = cfg.num_envs
         self.rng = np.random.default_rng(seed)
-        self.sim = BatchSim(SimCfg(cfg.num_envs, cfg.action_delay_s, cfg.nthread, scenario.scene, cfg.jacobian, cfg.impratio))
+        self.sim = BatchSim(
+            SimCfg(cfg.num_envs, cfg.action_delay_s, cfg.nthread, scenario.scene, cfg.jacobian, cfg.impratio)
+        )
         self.kin = Kinematics(scenario.scene)
         self.history = ObsHistory(self.n)
         self.step_count = np.zeros(self.n, dtype=np.int64)

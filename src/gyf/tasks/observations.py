@@ -46,9 +46,7 @@ def projected_gravity(quat_wxyz: np.ndarray) -> np.ndarray:
     return quat_rotate_inverse(quat_wxyz, down)
 
 
-def observation(
-    qpos: np.ndarray, qvel: np.ndarray, foot_contact: np.ndarray, last_action: np.ndarray
-) -> np.ndarray:
+def observation(qpos: np.ndarray, qvel: np.ndarray, foot_contact: np.ndarray, last_action: np.ndarray) -> np.ndarray:
     """o_k, (n, 46), from robot qpos (n, 19), qvel (n, 18), foot_contact (n, 4), last_action (n, 12)."""
     n = qpos.shape[0]
     obs = np.empty((n, OBS_DIM))

@@ -49,7 +49,9 @@ TASKS: dict[str, TaskSpec] = {
     # The official code's recipe (docs/training.md, "The official recipe"): its PPO differs from ours
     # where the code's does, gamma 0.99 and an initial action std of 1 rad (facts sheet 7);
     # 2035 iterations are 200 M samples at 4096 envs x 24 steps (the official run: 3.7e8).
-    "transition_code": TaskSpec(CodeTransitionTask, CodeTransitionTaskCfg, init_std=1.0, gamma=0.99, max_iterations=2035),
+    "transition_code": TaskSpec(
+        CodeTransitionTask, CodeTransitionTaskCfg, init_std=1.0, gamma=0.99, max_iterations=2035
+    ),
     # Balancing on two feet does not survive the transition task's exploration noise (0.2 = 0.52 rad
     # at the thighs): with it every standing start fell within a second.
     "standing": TaskSpec(StandingTask, StandingTaskCfg, shipped={"standing": _ship("standing")}, init_std=0.07),

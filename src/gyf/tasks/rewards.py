@@ -90,7 +90,9 @@ def transition_gravity_distance(ctx: RewardContext) -> np.ndarray:
 
 def transition_gravity_angle(ctx: RewardContext) -> np.ndarray:
     """Angle between g and g_m (rad): unlike ||g - g_m|| it does not flatten out upside down."""
-    cos = (ctx.gravity_b * ctx.target_gravity_b).sum(axis=-1) / (vec_norm(ctx.gravity_b) * vec_norm(ctx.target_gravity_b))
+    cos = (ctx.gravity_b * ctx.target_gravity_b).sum(axis=-1) / (
+        vec_norm(ctx.gravity_b) * vec_norm(ctx.target_gravity_b)
+    )
     return np.arccos(np.clip(cos, -1.0, 1.0))
 
 

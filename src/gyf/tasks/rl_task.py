@@ -206,7 +206,9 @@ class RLTask:
                 log[f"Term/{name}"] = float(value[stable].mean())
         self._prev_net_force_z = net_z[:, -1]
         self._prev_step_acc_z = step_acc_z
-        self._last_contact_z = np.where(stable, np.abs(rec.contact_w[:, -1, sim.non_foot_body_ids, 2]).sum(axis=-1), 0.0)
+        self._last_contact_z = np.where(
+            stable, np.abs(rec.contact_w[:, -1, sim.non_foot_body_ids, 2]).sum(axis=-1), 0.0
+        )
         self._last_foot_z = np.where(stable[:, None], rec.contact_w[:, -1, sim.foot_body_ids, 2], 0.0)
         self._safety.update(base_acc, ground_contact_force(rec.ground_contact_w), stable)
         self._fresh[:] = False

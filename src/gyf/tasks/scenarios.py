@@ -14,6 +14,7 @@ import numpy as np
 
 from gyf.robot.go1_model import CODE_BALL_RADIUS_M, SceneCfg
 from gyf.tasks import starts as st
+from gyf.tasks import starts_code as code
 from gyf.tasks.kinematics import Kinematics
 from gyf.tasks.starts import (
     EVAL_HORIZON_S,
@@ -60,13 +61,24 @@ SCENARIOS: dict[str, Scenario] = {
         Scenario("ball", st.sample_ball, _BALL, "ball_contact", working_s=WORKING_S, disturbance="ball"),
         # The paper's fixed-speed ball (contact-force curves, ablation).
         Scenario(
-            "ball3", st.sample_ball, _BALL, "ball_contact", working_s=WORKING_S, disturbance="ball", ball_speed_m_s=(3.0, 3.0)
+            "ball3",
+            st.sample_ball,
+            _BALL,
+            "ball_contact",
+            working_s=WORKING_S,
+            disturbance="ball",
+            ball_speed_m_s=(3.0, 3.0),
         ),
         Scenario("drop", st.sample_drop, SceneCfg()),
-        Scenario("drop_code", st.sample_drop_code, SceneCfg()),
+        Scenario("drop_code", code.sample_drop_code, SceneCfg()),
         Scenario(
-            "train_code", st.sample_train_code, SceneCfg(ball=True, ball_radius_m=CODE_BALL_RADIUS_M),
-            working_s=WORKING_S, horizon_s=4.0, disturbance="ball", ball_aim="code",
+            "train_code",
+            code.sample_train_code,
+            SceneCfg(ball=True, ball_radius_m=CODE_BALL_RADIUS_M),
+            working_s=WORKING_S,
+            horizon_s=4.0,
+            disturbance="ball",
+            ball_aim="code",
         ),
         Scenario("train_air", st.sample_train_air, _BALL),
         Scenario("train_regular", st.sample_train_regular, _BALL),
@@ -79,8 +91,13 @@ SCENARIOS: dict[str, Scenario] = {
         Scenario("standup", st.sample_standup, SceneCfg(), horizon_s=STANDUP_HORIZON_S),
         Scenario("train_standing", st.sample_train_standing, SceneCfg()),
         Scenario(
-            "planner", st.sample_planner, _BALL, horizon_s=st.PLANNER_HORIZON_S, working_s=st.PLANNER_WORKING_S,
-            disturbance="ball", disturbance_probability=st.PLANNER_BALL_PROBABILITY,
+            "planner",
+            st.sample_planner,
+            _BALL,
+            horizon_s=st.PLANNER_HORIZON_S,
+            working_s=st.PLANNER_WORKING_S,
+            disturbance="ball",
+            disturbance_probability=st.PLANNER_BALL_PROBABILITY,
         ),
         Scenario("reversed", st.sample_reversed, SceneCfg()),
         Scenario("train_recovery", st.sample_train_recovery, SceneCfg()),

@@ -16,7 +16,7 @@ import numpy as np
 from gyf.robot import go1_constants as c
 from gyf.robot.go1_model import STAGE_HEIGHT_M
 from gyf.tasks.kinematics import Kinematics, axis_angle_quat, pitched_up_quat, quat_mul, tilted_quat, uniform_quat
-from gyf.tasks.modes import CODE_BACK, CODE_FRONT, CODE_Q_AVG, REGULAR, REVERSED, STANDING, NominalState
+from gyf.tasks.modes import REGULAR, REVERSED, STANDING, NominalState
 
 BALL_START_DISTANCE_M = 0.40  # horizontal distance of the ball centre from the robot's CoM at launch
 DROP_CLEARANCE_M = 0.10  # [PAPER] lowest point 0.1 m above the ground
@@ -43,21 +43,24 @@ class InitialStates:
     q_target: np.ndarray
     strike: np.ndarray | None = None
 
-def _base_states(model: mujoco.MjModel, k: int, q: np.ndarray, quat: np.ndarray) -> InitialStates:
+
+def base_states(model: mujoco.MjModel, k: int, q: np.ndarray, quat: np.ndarray) -> InitialStates:
     qpos = np.tile(model.qpos0, (k, 1))
     qpos[:, 3:7] = quat
     qpos[:, 7:19] = q
     return InitialStates(qpos=qpos, qvel=np.zeros((k, model.nv)), q_target=np.broadcast_to(q, (k, 12)).copy())
 
 
-def _rest_on(kin: Kinematics, st: InitialStates, ground_z: float, clearance: float) -> None:
+def rest_on(kin: Kinematics, st: InitialStates, ground_z: float, clearance: float) -> None:
     """Shift each robot vertically so its lowest point is ``clearance`` above ``ground_z``."""
     for i in range(len(st.qpos)):
         st.qpos[i, 2] = 0.0
         st.qpos[i, 2] = ground_z + clearance - kin.lowest_point(st.qpos[i])
 
 
-def ball_launch(kin: Kinematics, qpos: np.ndarray, speed: np.ndarray, direction_w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def ball_launch(
+    kin: Kinematics, qpos: np.ndarray, speed: np.ndarray, direction_w: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Ball start (k, 3) BALL_START_DISTANCE_M from each robot's CoM and velocity (k, 3) flying at it.
 
     qpos (k, nq) robot states, speed (k,) m/s, direction_w (k, 3) unit horizontal. The ball
@@ -108,7 +111,7 @@ def sample_stage(kin: Kinematics, rng: np.random.Generator, k: int) -> InitialSt
         feet = kin.hind_feet_pos(st.qpos[i])
         st.qpos[i, 0] += -edge_gap[i] - feet[:, 0].max()
         st.qpos[i, 1] -= feet[:, 1].mean()
-    _rest_on(kin, st, STAGE_HEIGHT_M, 0.001)
+    rest_on(kin, st, STAGE_HEIGHT_M, 0.001)
     st.qvel[:, 0] = rng.uniform(*STAGE_PUSH_M_S, size=k)
     return st
 
@@ -121,79 +124,15 @@ def sample_ball(kin: Kinematics, rng: np.random.Generator, k: int) -> InitialSta
 def _near_standing(kin: Kinematics, rng: np.random.Generator, k: int, ground_z: float) -> InitialStates:
     """Standing pose, random heading, tilt <= 0.05 rad, joints +-0.05 rad, 1 mm above the ground."""
     st = _near_mode(kin, rng, k, STANDING, ball=False, max_tilt_rad=0.05, joint_noise_rad=0.05, clearance_m=0.001)
-    _rest_on(kin, st, ground_z, 0.001)
+    rest_on(kin, st, ground_z, 0.001)
     return st
 
 
 def sample_drop(kin: Kinematics, rng: np.random.Generator, k: int) -> InitialStates:
     """Uniformly random orientation, regular joint pose, at rest, lowest point 0.1 m up."""
-    st = _base_states(kin.model, k, REGULAR.q, uniform_quat(rng, k))
-    _rest_on(kin, st, 0.0, DROP_CLEARANCE_M)
+    st = base_states(kin.model, k, REGULAR.q, uniform_quat(rng, k))
+    rest_on(kin, st, 0.0, DROP_CLEARANCE_M)
     return st
-
-
-# --- the official code's falls (sheet 4.2-4.3) -------------------------------------------
-
-CODE_FALL_TILT_RAD = 1.2  # roll U(-1.2, 1.2), pitch -pi/2 + U(-1.2, 1.2), yaw 0
-CODE_CROUCH_HEIGHT_M = 0.268
-CODE_MIN_CLEARANCE_M = 0.01  # the code's base heights can put a geom into the floor: lift those
-
-
-def code_fall_quat(rng: np.random.Generator, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """The code's init-fall orientations (Euler XYZ, R = Ry(pitch) Rx(roll)): near upright on the
-    hind legs, nose up. Returns (quat (k, 4) wxyz, pitch offset (k,) rad)."""
-    roll = rng.uniform(-CODE_FALL_TILT_RAD, CODE_FALL_TILT_RAD, size=k)
-    offset = rng.uniform(-CODE_FALL_TILT_RAD, CODE_FALL_TILT_RAD, size=k)
-    qy = axis_angle_quat(np.array([0.0, 1.0, 0.0]), -np.pi / 2 + offset)
-    qx = axis_angle_quat(np.array([1.0, 0.0, 0.0]), roll)
-    return quat_mul(qy, qx), offset
-
-
-def _code_fall_joints(rng: np.random.Generator, k: int) -> np.ndarray:
-    """q_avg x U(0.5, 1.5) per joint (hips stay 0), within the joint range."""
-    return np.clip(CODE_Q_AVG * rng.uniform(0.5, 1.5, size=(k, 12)), c.JOINT_LOWER_RAD, c.JOINT_UPPER_RAD)
-
-
-def sample_drop_code(kin: Kinematics, rng: np.random.Generator, k: int) -> InitialStates:
-    """The official code's falls: near upright and nose up, joints q_avg x U(0.5, 1.5), at rest, lowest point 0.1 m up."""
-    quat, _ = code_fall_quat(rng, k)
-    st = _base_states(kin.model, k, np.zeros(12), quat)
-    st.qpos[:, 7:19] = st.q_target[:] = _code_fall_joints(rng, k)
-    _rest_on(kin, st, 0.0, DROP_CLEARANCE_M)
-    return st
-
-
-def _code_init_fall(kin: Kinematics, rng: np.random.Generator, k: int) -> InitialStates:
-    """The code's "init fall" training start: as ``drop_code`` but the base 0.6 cos(pitch offset) +
-    U(0, 0.15) m up (lifted where that puts a geom within 1 cm of the floor); no ball."""
-    quat, offset = code_fall_quat(rng, k)
-    st = _base_states(kin.model, k, np.zeros(12), quat)
-    st.qpos[:, 7:19] = st.q_target[:] = _code_fall_joints(rng, k)
-    st.qpos[:, 2] = 0.6 * np.cos(offset) + rng.uniform(0.0, 0.15, size=k)
-    for i in range(k):
-        st.qpos[i, 2] += max(0.0, CODE_MIN_CLEARANCE_M - kin.lowest_point(st.qpos[i]))
-    st.strike = np.zeros(k, dtype=bool)
-    return st
-
-
-def _code_crouch(kin: Kinematics, rng: np.random.Generator, k: int) -> InitialStates:
-    """The code's "crouch strike" start: base 0.268 m up at rest, half regular (q_front x U(0.75, 1.25)),
-    half reversed (q_back); struck by the ball at 1 s."""
-    rev = rng.random(k) < 0.5
-    quat = np.where(rev[:, None], CODE_BACK.quat_wxyz, CODE_FRONT.quat_wxyz)
-    st = _base_states(kin.model, k, np.zeros(12), quat)
-    front = np.clip(CODE_FRONT.q * rng.uniform(0.75, 1.25, size=(k, 12)), c.JOINT_LOWER_RAD, c.JOINT_UPPER_RAD)
-    st.qpos[:, 7:19] = st.q_target[:] = np.where(rev[:, None], CODE_BACK.q, front)
-    st.qpos[:, 2] = CODE_CROUCH_HEIGHT_M
-    for i in range(k):  # the crouched legs reach below 0.268 m in a few draws
-        st.qpos[i, 2] += max(0.0, 0.001 - kin.lowest_point(st.qpos[i]))
-    st.strike = np.ones(k, dtype=bool)
-    return st
-
-
-def sample_train_code(kin, rng, k):
-    """The official code's transition starts: 1/2 falling near upright in the air, 1/2 crouched (regular or reversed) and struck at 1 s."""
-    return _mixture(kin, rng, k, [(0.5, lambda m: _code_init_fall(kin, rng, m)), (0.5, lambda m: _code_crouch(kin, rng, m))])
 
 
 # --- training distributions (paper, "Training setup") --------------------------------
@@ -202,7 +141,7 @@ def sample_train_code(kin, rng, k):
 def sample_train_air(kin: Kinematics, rng: np.random.Generator, k: int) -> InitialStates:
     """Random in the air: random orientation and joints, 0.1-0.6 m up, small random velocity."""
     q = rng.uniform(c.JOINT_LOWER_RAD, c.JOINT_UPPER_RAD, size=(k, 12))
-    st = _base_states(kin.model, k, q, uniform_quat(rng, k))
+    st = base_states(kin.model, k, q, uniform_quat(rng, k))
     for i, h in enumerate(rng.uniform(0.1, 0.6, size=k)):
         st.qpos[i, 2] = 0.0
         st.qpos[i, 2] = h - kin.lowest_point(st.qpos[i])
@@ -228,8 +167,8 @@ def _near_mode(
     quat = quat_mul(axis_angle_quat(tilt_axis, tilt), _yawed(nominal, yaw))
     noise = rng.uniform(-joint_noise_rad, joint_noise_rad, size=(k, 12))
     q = np.clip(nominal.q + noise, c.JOINT_LOWER_RAD, c.JOINT_UPPER_RAD)
-    st = _base_states(kin.model, k, q, quat)
-    _rest_on(kin, st, 0.0, clearance_m)
+    st = base_states(kin.model, k, q, quat)
+    rest_on(kin, st, 0.0, clearance_m)
     if ball:
         # From the side: along the robot's lateral axis, signed speed in -5..5 m/s.
         side_w = np.stack([-np.sin(yaw), np.cos(yaw), np.zeros(k)], axis=1)
@@ -248,10 +187,10 @@ def sample_train_reversed(kin, rng, k):
     return _near_mode(kin, rng, k, REVERSED, ball=True)
 
 
-def _mixture(kin, rng, k, parts: list[tuple[float, Callable[[int], InitialStates]]]) -> InitialStates:
+def mixture(kin, rng, k, parts: list[tuple[float, Callable[[int], InitialStates]]]) -> InitialStates:
     """k starts, each drawn from one of ``parts`` (probability, sampler of m starts)."""
     kind = rng.choice(len(parts), size=k, p=[p for p, _ in parts])
-    out = _base_states(kin.model, k, REGULAR.q, np.tile(REGULAR.quat_wxyz, (k, 1)))
+    out = base_states(kin.model, k, REGULAR.q, np.tile(REGULAR.quat_wxyz, (k, 1)))
     strike = np.ones(k, dtype=bool)
     for i, (_, draw) in enumerate(parts):
         mask = kind == i
@@ -266,7 +205,7 @@ def _mixture(kin, rng, k, parts: list[tuple[float, Callable[[int], InitialStates
 
 def _transition_mix(kin, rng, k, ball: bool) -> InitialStates:
     """Half in the air, a quarter near each flat mode (paper, "Training setup")."""
-    return _mixture(
+    return mixture(
         kin,
         rng,
         k,
@@ -298,7 +237,7 @@ def _standing_struck(kin, rng, k, ball: bool) -> InitialStates:
 
 def _transition_plus_mix(kin, rng, k, ball: bool, standing_share: float = 0.2) -> InitialStates:
     """The paper's mix plus falls from the standing mode (``standing_share``, half pushed off a ledge, half struck)."""
-    return _mixture(
+    return mixture(
         kin,
         rng,
         k,
@@ -356,14 +295,14 @@ def sample_rising(kin, rng, k):
     pitch = axis_angle_quat(np.array([0.0, 1.0, 0.0]), -frac * np.pi / 2)
     quat = quat_mul(axis_angle_quat(np.array([0.0, 0.0, 1.0]), yaw), pitch)
     q = REGULAR.q + frac[:, None] * (STANDING.q - REGULAR.q) + rng.uniform(-0.1, 0.1, size=(k, 12))
-    st = _base_states(kin.model, k, np.clip(q, c.JOINT_LOWER_RAD, c.JOINT_UPPER_RAD), quat)
-    _rest_on(kin, st, 0.0, 0.001)
+    st = base_states(kin.model, k, np.clip(q, c.JOINT_LOWER_RAD, c.JOINT_UPPER_RAD), quat)
+    rest_on(kin, st, 0.0, 0.001)
     return st
 
 
 def sample_train_standing(kin, rng, k):
     """The working policy's training mix: 2/5 near the regular mode, 1/5 part-way up, 2/5 already standing."""
-    return _mixture(
+    return mixture(
         kin,
         rng,
         k,
@@ -389,14 +328,14 @@ def sample_rolling(kin, rng, k):
     roll = np.pi - rng.choice([-1.0, 1.0], size=k) * rng.uniform(0.0, 2 * np.pi / 3, size=k)
     quat = quat_mul(axis_angle_quat(np.array([0.0, 0.0, 1.0]), yaw), axis_angle_quat(np.array([1.0, 0.0, 0.0]), roll))
     q = np.clip(REVERSED.q + rng.uniform(-0.3, 0.3, size=(k, 12)), c.JOINT_LOWER_RAD, c.JOINT_UPPER_RAD)
-    st = _base_states(kin.model, k, q, quat)
-    _rest_on(kin, st, 0.0, 0.001)
+    st = base_states(kin.model, k, q, quat)
+    rest_on(kin, st, 0.0, 0.001)
     return st
 
 
 def sample_train_recovery(kin, rng, k):
     """The recovery controller's starts: 1/2 near the reversed mode (tilt <= 0.5 rad, joints +-0.3 rad), 1/2 part-way over."""
-    return _mixture(
+    return mixture(
         kin,
         rng,
         k,
@@ -421,8 +360,8 @@ def fixed_pose_sampler(quat_wxyz: np.ndarray, q: np.ndarray, clearance_m: float,
     """
 
     def sample(kin: Kinematics, rng: np.random.Generator, k: int) -> InitialStates:
-        st = _base_states(kin.model, k, q, np.tile(quat_wxyz, (k, 1)))
-        _rest_on(kin, st, 0.0, clearance_m)
+        st = base_states(kin.model, k, q, np.tile(quat_wxyz, (k, 1)))
+        rest_on(kin, st, 0.0, clearance_m)
         return st
 
     sample.__doc__ = doc
@@ -450,9 +389,15 @@ def release_sampler(pitch_deg: float):
 # ones hold the regular joint pose 0.1 m up (as ``drop``) at fixed orientations spread over g_z;
 # "standing" rests in the standing mode.
 PHASE_STARTS = {
-    "standing": ("phase_standing", fixed_pose_sampler(STANDING.quat_wxyz, STANDING.q, RELEASE_CLEARANCE_M, "In the standing mode")),
+    "standing": (
+        "phase_standing",
+        fixed_pose_sampler(STANDING.quat_wxyz, STANDING.q, RELEASE_CLEARANCE_M, "In the standing mode"),
+    ),
     **{
-        label: (f"phase_{name}", fixed_pose_sampler(quat, REGULAR.q, DROP_CLEARANCE_M, f"{label}, regular joint pose, 0.1 m up"))
+        label: (
+            f"phase_{name}",
+            fixed_pose_sampler(quat, REGULAR.q, DROP_CLEARANCE_M, f"{label}, regular joint pose, 0.1 m up"),
+        )
         for label, name, quat in (
             ("nose down 60°", "nosedown60", tilted_quat(pitch_deg=60)),
             ("on its side (roll 90°)", "roll90", tilted_quat(roll_deg=90)),
@@ -462,15 +407,3 @@ PHASE_STARTS = {
         )
     },
 }
-
-
-CODE_BALL_FLIGHT_S = 0.2  # [CODE] the ball starts 0.2 s of flight from the trunk
-
-
-def code_ball_launch(rng: np.random.Generator, trunk_pos_w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The official code's launch at trunks at trunk_pos_w (k, 3): velocity (k, 3) with each horizontal
-    component U(1, 5) m/s of random sign and none vertical, from 0.2 s of flight away at trunk height."""
-    k = len(trunk_pos_w)
-    vel = np.zeros((k, 3))
-    vel[:, :2] = rng.uniform(1.0, 5.0, size=(k, 2)) * rng.choice([-1.0, 1.0], size=(k, 2))
-    return trunk_pos_w - CODE_BALL_FLIGHT_S * vel, vel

@@ -174,9 +174,7 @@ def collect(cfg: PlannerDataCfg, show_progress: bool = True) -> PlannerDataset:
     if not 0.0 <= cfg.drop_fraction < 1.0:
         raise UserError(f"--collect.drop-fraction must be in [0, 1), got {cfg.drop_fraction}")
     if not 0.0 <= cfg.standing_fraction < 1.0 - cfg.drop_fraction:
-        raise UserError(
-            f"--collect.standing-fraction must be in [0, 1 - drop fraction), got {cfg.standing_fraction}"
-        )
+        raise UserError(f"--collect.standing-fraction must be in [0, 1 - drop fraction), got {cfg.standing_fraction}")
     if cfg.airborne_steps < 0:
         raise UserError(f"--collect.airborne-steps must be 0 (off) or positive, got {cfg.airborne_steps}")
     if not 0.0 <= cfg.ledge_fraction < 1.0 - cfg.drop_fraction - cfg.standing_fraction:
@@ -184,22 +182,32 @@ def collect(cfg: PlannerDataCfg, show_progress: bool = True) -> PlannerDataset:
             f"--collect.ledge-fraction must be in [0, 1 - drop and standing fractions), got {cfg.ledge_fraction}"
         )
     sc = dataclasses.replace(
-        get_scenario("planner"), working_s=cfg.working_s, horizon_s=cfg.horizon_s, disturbance_probability=cfg.ball_probability
+        get_scenario("planner"),
+        working_s=cfg.working_s,
+        horizon_s=cfg.horizon_s,
+        disturbance_probability=cfg.ball_probability,
     )
     drops = int(round(cfg.drop_fraction * cfg.rollouts))
     standing = int(round(cfg.standing_fraction * cfg.rollouts))
     ledges = int(round(cfg.ledge_fraction * cfg.rollouts))
     t0 = time.perf_counter()
     parts = [
-        _collect_pass(cfg, sc, cfg.rollouts - drops - standing - ledges, cfg.seed, falling=False, show_progress=show_progress)
+        _collect_pass(
+            cfg, sc, cfg.rollouts - drops - standing - ledges, cfg.seed, falling=False, show_progress=show_progress
+        )
     ]
     ball_s = [cfg.working_s]  # when each part's ball comes
     if standing:
         standing_sc = dataclasses.replace(
-            get_scenario("ball"), handover="start", working_s=cfg.standing_working_s, horizon_s=cfg.horizon_s,
+            get_scenario("ball"),
+            handover="start",
+            working_s=cfg.standing_working_s,
+            horizon_s=cfg.horizon_s,
             disturbance_probability=cfg.ball_probability,
         )
-        parts.append(_collect_pass(cfg, standing_sc, standing, cfg.seed + 2, falling=False, show_progress=show_progress))
+        parts.append(
+            _collect_pass(cfg, standing_sc, standing, cfg.seed + 2, falling=False, show_progress=show_progress)
+        )
         ball_s.append(cfg.standing_working_s)
     if drops:
         drop_sc = dataclasses.replace(get_scenario("drop"), horizon_s=cfg.horizon_s)
@@ -221,7 +229,9 @@ def collect(cfg: PlannerDataCfg, show_progress: bool = True) -> PlannerDataset:
 def _collect_pass(cfg: PlannerDataCfg, sc, rollouts: int, seed: int, falling: bool, show_progress: bool):
     """``rollouts`` labelled rollouts of scenario ``sc``; returns (rollouts, ball (R,), end (R,), dropped)."""
     n = min(cfg.num_envs, rollouts)
-    env_cfg = EnvCfg(n, cfg.action_delay_s, cfg.nthread, NoiseCfg(enabled=cfg.noise), RandomizationCfg(enabled=cfg.randomize))
+    env_cfg = EnvCfg(
+        n, cfg.action_delay_s, cfg.nthread, NoiseCfg(enabled=cfg.noise), RandomizationCfg(enabled=cfg.randomize)
+    )
     env = FallEnv(sc, env_cfg, seed)
     controllers = (
         make_controller(cfg.working, n, cfg.working_checkpoint),
@@ -269,8 +279,15 @@ def _collect_pass(cfg: PlannerDataCfg, sc, rollouts: int, seed: int, falling: bo
             h_in = prev_h + height_rng.normal(0.0, cfg.height_input_noise_m, size=n)
             ids = np.flatnonzero(running)
             buf.write(
-                ids, t[ids], obs_history=obs, cmd=lab.cmd, prev_height_m=h_in, prev_sigma=lab.prev_sigma,
-                sigma=lab.sigma, height_m=h, mode=mode,
+                ids,
+                t[ids],
+                obs_history=obs,
+                cmd=lab.cmd,
+                prev_height_m=h_in,
+                prev_sigma=lab.prev_sigma,
+                sigma=lab.sigma,
+                height_m=h,
+                mode=mode,
             )
             out = env.step(dispatch(lab.sigma, controllers, obs))
             obs = out.obs_history
@@ -355,13 +372,20 @@ def load_dataset(path: Path) -> PlannerDataset:
         raise UserError(f"planner data file {str(path)!r} lacks {', '.join(missing)}")
     obs = data["obs_history"]
     if obs.ndim != 2 or obs.shape[1] != OBS_HISTORY_DIM:
-        raise UserError(f"planner data file {str(path)!r}: obs_history has shape {obs.shape}, expected (N, {OBS_HISTORY_DIM})")
+        raise UserError(
+            f"planner data file {str(path)!r}: obs_history has shape {obs.shape}, expected (N, {OBS_HISTORY_DIM})"
+        )
     n = obs.shape[0]
     for k in STEP_FIELDS[1:]:
         if data[k].shape != (n,):
             raise UserError(f"planner data file {str(path)!r}: {k} has shape {data[k].shape}, expected ({n},)")
     rollouts = data["rollout_ball"].shape
-    if data["rollout_end"].shape != rollouts or n == 0 or data["rollout"].max() >= rollouts[0] or data["rollout"].min() < 0:
+    if (
+        data["rollout_end"].shape != rollouts
+        or n == 0
+        or data["rollout"].max() >= rollouts[0]
+        or data["rollout"].min() < 0
+    ):
         raise UserError(f"planner data file {str(path)!r}: rollout indices do not match the {rollouts[0]} rollouts")
     for k in ("cmd", "prev_sigma", "sigma"):
         if data[k].min() < 0 or data[k].max() >= NUM_SKILLS:

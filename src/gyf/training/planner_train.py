@@ -78,12 +78,17 @@ def split_rollouts(num_rollouts: int, val_fraction: float, seed: int) -> tuple[n
 def _tensors(ds: PlannerDataset, steps: np.ndarray) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Inputs (m, 145), skill targets (m,) and heights (m,) of the dataset rows ``steps``."""
     x = planner_input(
-        ds.obs_history[steps], ds.cmd[steps].astype(np.int64), ds.prev_height_m[steps], ds.prev_sigma[steps].astype(np.int64)
+        ds.obs_history[steps],
+        ds.cmd[steps].astype(np.int64),
+        ds.prev_height_m[steps],
+        ds.prev_sigma[steps].astype(np.int64),
     )
     return torch.from_numpy(x), torch.from_numpy(ds.sigma[steps].astype(np.int64)), torch.from_numpy(ds.height_m[steps])
 
 
-def loss_terms(net: PlannerNet, logits: torch.Tensor, h_norm: torch.Tensor, sigma: torch.Tensor, height_m: torch.Tensor):
+def loss_terms(
+    net: PlannerNet, logits: torch.Tensor, h_norm: torch.Tensor, sigma: torch.Tensor, height_m: torch.Tensor
+):
     """Cross-entropy of the skill and MSE of the height in training-std units, scalars."""
     ce = F.cross_entropy(logits, sigma)
     mse = F.mse_loss(h_norm, (height_m - net.height_mean_m) / net.height_std_m)
@@ -151,7 +156,13 @@ def fit(net: PlannerNet, cfg: PlannerTrainCfg, train, val, show_progress: bool =
             net.eval()
             val_ce, val_mse = (float(v) for v in loss_terms(net, *outputs(net, val[0]), val[1], val[2]))
             val_loss = val_ce + cfg.height_loss_weight * val_mse
-            row = {"epoch": epoch, "train_loss": total / len(x), "val_loss": val_loss, "val_ce": val_ce, "val_height_mse": val_mse}
+            row = {
+                "epoch": epoch,
+                "train_loss": total / len(x),
+                "val_loss": val_loss,
+                "val_ce": val_ce,
+                "val_height_mse": val_mse,
+            }
             history.append(row)
             progress.update(bar, status=f"train loss {row['train_loss']:.4f}  held-out loss {val_loss:.4f}")
     return history
@@ -189,7 +200,12 @@ def train_planner(cfg: PlannerTrainCfg, command: str, show_progress: bool = True
         "fit_s": round(time.perf_counter() - t0 - collect_s, 1),
     }
     record = planner_record(
-        net, train_cfg=cfg_to_dict(cfg), data_cfg=ds.config, metrics=metrics, command=command, samples=int(len(train[0]))
+        net,
+        train_cfg=cfg_to_dict(cfg),
+        data_cfg=ds.config,
+        metrics=metrics,
+        command=command,
+        samples=int(len(train[0])),
     )
     planner_file = log_dir / PLANNER_FILE
     torch.save(record, planner_file)

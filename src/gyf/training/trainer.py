@@ -174,8 +174,15 @@ def train(cfg: TrainCfg, show_progress: bool = True) -> TrainReport:
             writer.add_scalar("Perf/collect_s", t1 - t0, it)
             writer.add_scalar("Perf/update_s", t2 - t1, it)
             curve_writer.writerow(
-                [it, env_steps, f"{wall:.1f}", f"{batch / (t2 - t0):.0f}", f"{t1 - t0:.3f}", f"{t2 - t1:.3f}",
-                 f"{step_reward:.5f}"]
+                [
+                    it,
+                    env_steps,
+                    f"{wall:.1f}",
+                    f"{batch / (t2 - t0):.0f}",
+                    f"{t1 - t0:.3f}",
+                    f"{t2 - t1:.3f}",
+                    f"{step_reward:.5f}",
+                ]
                 + [f"{means.get('Episode/' + k, float('nan')):.4f}" for k in EPISODE_COLUMNS]
                 + [f"{alg.learning_rate:.2e}", f"{std:.3f}"]
             )

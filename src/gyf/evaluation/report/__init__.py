@@ -87,8 +87,14 @@ def _method_notes(cfg: ReproduceCfg) -> str:
 
 
 def write_report(
-    cfg: ReproduceCfg, command: str, cells: list[Cell], files: dict[str, Path], hashes: dict[str, str],
-    notes: list[str], wall_s: float, ran: int,
+    cfg: ReproduceCfg,
+    command: str,
+    cells: list[Cell],
+    files: dict[str, Path],
+    hashes: dict[str, str],
+    notes: list[str],
+    wall_s: float,
+    ran: int,
 ) -> Path:
     methods = ("gyf", "standing", "gyf-damping", *(("damping",) if cfg.plain_damping else ()))
     t1, short_i = table_i(cfg, (*methods, *TABLE_I_EXTRA))
@@ -107,7 +113,9 @@ def write_report(
         f"* wall-clock of this invocation: {wall_s:.0f} s ({ran} cells run, {len(cells) - ran} read from `cells/`); "
         f"the cells' own run times add up to {cell_s:.0f} s",
         "",
-        *md_table(["policy", "file", "sha256"], [[n, f"`{shown_path(files[n])}`", f"`{hashes[n][:12]}`"] for n in files]),
+        *md_table(
+            ["policy", "file", "sha256"], [[n, f"`{shown_path(files[n])}`", f"`{hashes[n][:12]}`"] for n in files]
+        ),
         "",
         _method_notes(cfg),
         "## Where we fall short of the paper",

@@ -38,6 +38,7 @@ ABLATION_POLICY = "transition_noball"
 # How each policy file is made (the first thing a user sees when one is missing).
 PRODUCED_BY = {**SHIPPED_POLICIES, "planner": "gyf train planner --ship"}
 
+
 @dataclass(frozen=True)
 class PolicyFiles:
     """Policy files; each left out is the shipped one (gyf/policies/<name>.pt)."""
@@ -79,11 +80,14 @@ def resolve_policies(files: PolicyFiles) -> tuple[dict[str, Path], list[str]]:
     missing = [n for n in REQUIRED_POLICIES if not Path(paths[n]).is_file()]
     if missing:
         raise UserError(
-            "missing policy file(s): " + "; ".join(f"{shown_path(paths[n])} (made by: {PRODUCED_BY[n]})" for n in missing)
+            "missing policy file(s): "
+            + "; ".join(f"{shown_path(paths[n])} (made by: {PRODUCED_BY[n]})" for n in missing)
         )
     notes = []
     if not Path(paths[ABLATION_POLICY]).is_file():
-        notes.append(f"policy file {shown_path(paths[ABLATION_POLICY])} not found (made by: {PRODUCED_BY[ABLATION_POLICY]})")
+        notes.append(
+            f"policy file {shown_path(paths[ABLATION_POLICY])} not found (made by: {PRODUCED_BY[ABLATION_POLICY]})"
+        )
         del paths[ABLATION_POLICY]
     return {n: Path(p) for n, p in paths.items()}, notes
 
@@ -129,8 +133,16 @@ class Cell:
 def plan_cells(cfg: ReproduceCfg, ablation: bool) -> list[Cell]:
     """Every cell the report needs, each once (the ball-3 GYF cell serves two figures)."""
     baselines = ("standing", "gyf-damping", *(("damping",) if cfg.plain_damping else ()))
-    cells = [Cell(c, get_scenario(sc), paper_protocol=True) for sc in TABLE_I_SCENARIOS for c in ("gyf", *baselines, *TABLE_I_EXTRA)]
-    cells += [Cell(c, get_scenario(name), True, reducers=("phase",)) for name, _ in PHASE_STARTS.values() for c in PHASE_CONTROLLERS]
+    cells = [
+        Cell(c, get_scenario(sc), paper_protocol=True)
+        for sc in TABLE_I_SCENARIOS
+        for c in ("gyf", *baselines, *TABLE_I_EXTRA)
+    ]
+    cells += [
+        Cell(c, get_scenario(name), True, reducers=("phase",))
+        for name, _ in PHASE_STARTS.values()
+        for c in PHASE_CONTROLLERS
+    ]
     ball3 = ("gyf", *baselines, *(("gyf-noball",) if ablation else ()))
     cells += [Cell(c, get_scenario(BALL3), True, reducers=("phase", "ball3")) for c in ball3]
     cells += [Cell(c, get_scenario(f"release{a}")) for a in RELEASE_PITCHES_DEG for c in ("gyf", *baselines)]
@@ -206,8 +218,14 @@ def run_cell(cell: Cell, cfg: ReproduceCfg, files: dict[str, Path], key: dict, p
     before = set(progress.task_ids)
     env_cfg = EnvCfg(num_envs=cfg.envs, nthread=cfg.threads)
     result = run_rollouts(
-        cell.controller, cell.scenario, cfg.rollouts, cfg.seed, env_cfg,
-        policies=files, record_states=cell.record_states, progress=progress,
+        cell.controller,
+        cell.scenario,
+        cfg.rollouts,
+        cfg.seed,
+        env_cfg,
+        policies=files,
+        record_states=cell.record_states,
+        progress=progress,
     )
     for task in set(progress.task_ids) - before:
         progress.remove_task(task)
@@ -217,7 +235,9 @@ def run_cell(cell: Cell, cfg: ReproduceCfg, files: dict[str, Path], key: dict, p
     (d / "cell.json").write_text(json.dumps(key, indent=2) + "\n")
 
 
-def run_cells(cells: list[Cell], cfg: ReproduceCfg, files: dict[str, Path], hashes: dict[str, str], show_progress: bool) -> int:
+def run_cells(
+    cells: list[Cell], cfg: ReproduceCfg, files: dict[str, Path], hashes: dict[str, str], show_progress: bool
+) -> int:
     """Run every cell not already in ``cfg.out / "cells"`` under its key; returns how many ran."""
     keys = [cell_key(c, cfg, hashes) for c in cells]
     todo = [(c, k) for c, k in zip(cells, keys) if not is_cached(c.dir(cfg.out), k)]

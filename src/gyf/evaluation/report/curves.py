@@ -15,7 +15,12 @@ Band = tuple[np.ndarray, np.ndarray]  # mean (T,), std (T,)
 
 
 def _curves(
-    cfg: ReproduceCfg, name: str, t_s: np.ndarray, contact: dict[str, Band], torque: dict[str, Band], title: str,
+    cfg: ReproduceCfg,
+    name: str,
+    t_s: np.ndarray,
+    contact: dict[str, Band],
+    torque: dict[str, Band],
+    title: str,
     xlabel: str,
 ) -> None:
     """``name``.csv and ``name``.png (two panels) from controller -> contact and torque bands."""
@@ -40,10 +45,17 @@ def contact_torque(cfg: ReproduceCfg, methods: tuple[str, ...]) -> str:
         torque[c] = r["launch_torque_mean"], r["launch_torque_std"]
         summ = summary(cfg, c, BALL3)
         peak = stat(summ["peak_contact_force_n"])
-        rows.append([label, peak, f"{np.nanmax(contact[c][0]):.0f}", f"{float(r['launch_torque_avg']):.1f}", modes(summ)])
+        rows.append(
+            [label, peak, f"{np.nanmax(contact[c][0]):.0f}", f"{float(r['launch_torque_avg']):.1f}", modes(summ)]
+        )
     t = np.arange(len(next(iter(contact.values()))[0])) * PHYSICS_DT_S
     _curves(
-        cfg, "contact_torque_ball3", t, contact, torque, f"ball at 3 m/s, mean ± std of {cfg.rollouts} rollouts",
+        cfg,
+        "contact_torque_ball3",
+        t,
+        contact,
+        torque,
+        f"ball at 3 m/s, mean ± std of {cfg.rollouts} rollouts",
         "time since the ball's launch [s]",
     )
     md = [
@@ -56,8 +68,13 @@ def contact_torque(cfg: ReproduceCfg, methods: tuple[str, ...]) -> str:
         "is the 2-norm over the 12 joints.",
         "",
         *md_table(
-            ["method", "peak contact force [N] (per rollout)", "peak of the mean curve [N]",
-             "mean torque magnitude [N·m]", MODES_HEAD],
+            [
+                "method",
+                "peak contact force [N] (per rollout)",
+                "peak of the mean curve [N]",
+                "mean torque magnitude [N·m]",
+                MODES_HEAD,
+            ],
             rows,
         ),
         "",
@@ -80,7 +97,11 @@ def ablation(cfg: ReproduceCfg, notes: list[str]) -> tuple[str, list[str]]:
         r, label = reduced(cfg.out / "cells" / BALL3 / c), METHODS[c][0]
         contact[c] = r["after_contact_mean"], r["after_contact_std"]
         torque[c] = r["after_torque_mean"], r["after_torque_std"]
-        peaks[c] = {"mean": float(r["after_peak_mean"]), "std": float(r["after_peak_std"]), "n": int(r["after_rollouts"])}
+        peaks[c] = {
+            "mean": float(r["after_peak_mean"]),
+            "std": float(r["after_peak_std"]),
+            "n": int(r["after_rollouts"]),
+        }
         curve_peaks[c] = float(np.nanmax(contact[c][0]))
         peak = f"{peaks[c]['mean']:.0f} ± {peaks[c]['std']:.0f}"
         rows.append([label, peaks[c]["n"], peak, f"{curve_peaks[c]:.0f}"])
@@ -90,12 +111,20 @@ def ablation(cfg: ReproduceCfg, notes: list[str]) -> tuple[str, list[str]]:
         verdict, short = "lower, beyond 1.96 standard errors", []
     elif clearly_lower(peaks["gyf-noball"], peaks["gyf"]):
         verdict = "higher, beyond 1.96 standard errors"
-        short = [f"ablation: GYF's peak contact force after the ball left is {change:+.0%} against GYF w/o transition's"]
+        short = [
+            f"ablation: GYF's peak contact force after the ball left is {change:+.0%} against GYF w/o transition's"
+        ]
     else:
         verdict = "within 1.96 standard errors (n.s.)"
-        short = [f"ablation: GYF's peak contact force after the ball left is not clearly below GYF w/o transition's ({change:+.0%}, n.s.)"]
+        short = [
+            f"ablation: GYF's peak contact force after the ball left is not clearly below GYF w/o transition's ({change:+.0%}, n.s.)"
+        ]
     _curves(
-        cfg, "ablation_ball3", np.arange(length) * PHYSICS_DT_S, contact, torque,
+        cfg,
+        "ablation_ball3",
+        np.arange(length) * PHYSICS_DT_S,
+        contact,
+        torque,
         f"ball at 3 m/s, after the ball has left; mean ± std of {cfg.rollouts} rollouts",
         "time since the ball left the scene [s]",
     )

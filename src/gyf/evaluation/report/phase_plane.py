@@ -17,6 +17,7 @@ from gyf.tasks.starts import PHASE_STARTS
 # nominal mean thigh angle +- this; drawn to read the plot, not computed basins of attraction.
 REGION_THIGH_HALF_WIDTH_RAD = 0.5
 
+
 def phase_regions(th: ModeThresholds = ModeThresholds()) -> list[plots.Region]:
     """The three attraction regions as (label, g_z range, mean-thigh range rad), the paper's A, B, C."""
     w = REGION_THIGH_HALF_WIDTH_RAD
@@ -49,7 +50,9 @@ def phase_plane(cfg: ReproduceCfg) -> str:
     write_csv(cfg.out / "phase_plane.csv", ["controller", "start", "t_s", "mean_thigh_rad", "gravity_z"], csv_rows)
     regions = phase_regions()
     plots.phase_plane_figure(
-        panels, regions, cfg.out / "phase_plane.png",
+        panels,
+        regions,
+        cfg.out / "phase_plane.png",
         f"mean of {cfg.rollouts} rollouts per start, 3 s; red dot: start, triangle: end",
     )
     region_txt = "; ".join(

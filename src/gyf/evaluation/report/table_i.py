@@ -19,7 +19,9 @@ def _reductions(cfg: ReproduceCfg, methods: tuple[str, ...], protocol: str) -> l
             for i, (key, _) in enumerate(METRICS_I):
                 m, mb = metric(gyf, key, protocol)["mean"], metric(base, key, protocol)["mean"]
                 ours = None if m is None or mb is None else reduction_pct(m, mb)
-                paper = reduction_pct(PAPER_TABLE_I[(paper_sc, "gyf")][i][0], PAPER_TABLE_I[(paper_sc, paper_row)][i][0])
+                paper = reduction_pct(
+                    PAPER_TABLE_I[(paper_sc, "gyf")][i][0], PAPER_TABLE_I[(paper_sc, paper_row)][i][0]
+                )
                 clear = ours is not None and clearly_lower(sample(gyf, key, protocol), sample(base, key, protocol))
                 out.append((sc, c, i, ours, paper, clear))
     return out
@@ -63,7 +65,9 @@ def _table_i_protocol(cfg: ReproduceCfg, methods: tuple[str, ...], protocol: str
                 + ", ".join(kinds["unclear"])
             )
         if kinds["weaker"]:
-            short.append(f"{tag}: GYF's reduction against {label} is under half the paper's in " + ", ".join(kinds["weaker"]))
+            short.append(
+                f"{tag}: GYF's reduction against {label} is under half the paper's in " + ", ".join(kinds["weaker"])
+            )
     md = [
         *md_table(head + [MODES_HEAD, "unstable"], md_rows),
         "",
@@ -91,8 +95,10 @@ def table_i(cfg: ReproduceCfg, methods: tuple[str, ...]) -> tuple[str, list[str]
                     m = metric(s, key, protocol)
                     row += [m["mean"], m["std"], pm, psd]
                 csv_rows.append(row + [s["unstable_resets"]])
-        red_rows += [[protocol, sc, METHODS[c][0], c, METRICS_I[i][0], ours, paper, clear]
-                     for sc, c, i, ours, paper, clear in _reductions(cfg, methods, protocol)]
+        red_rows += [
+            [protocol, sc, METHODS[c][0], c, METRICS_I[i][0], ours, paper, clear]
+            for sc, c, i, ours, paper, clear in _reductions(cfg, methods, protocol)
+        ]
         md, sh = _table_i_protocol(cfg, methods, protocol)
         sections.append((protocol, md))
         short += sh
@@ -107,8 +113,17 @@ def table_i(cfg: ReproduceCfg, methods: tuple[str, ...]) -> tuple[str, list[str]
     for sc, c, i, ours, paper, _ in _reductions(cfg, methods, "paper"):
         o_phys = phys[(sc, c, i)][0]
         closed = gap_closed(o_phys, ours, paper)
-        gap_md.append([sc, METHODS[c][0], METRICS_I[i][1].split(" [")[0], pct(paper), pct(o_phys), pct(ours),
-                       "-" if closed is None else f"{closed:.0f} %"])
+        gap_md.append(
+            [
+                sc,
+                METHODS[c][0],
+                METRICS_I[i][1].split(" [")[0],
+                pct(paper),
+                pct(o_phys),
+                pct(ours),
+                "-" if closed is None else f"{closed:.0f} %",
+            ]
+        )
     md = [
         "## Table I: simulation, GYF against the baselines",
         "",
@@ -130,7 +145,9 @@ def table_i(cfg: ReproduceCfg, methods: tuple[str, ...]) -> tuple[str, list[str]
         "physics-protocol reduction and the paper's that measuring like the paper closes (100 %: the paper's "
         "reduction reached; negative: the gap widens).",
         "",
-        *md_table(["scenario", "GYF vs", "metric", "paper", "ours, physics", "ours, paper protocol", "gap closed"], gap_md),
+        *md_table(
+            ["scenario", "GYF vs", "metric", "paper", "ours, physics", "ours, paper protocol", "gap closed"], gap_md
+        ),
         "",
         "CSV: `table_i.csv`, `table_i_reductions.csv` (a `protocol` column each).",
     ]

@@ -1,0 +1,7 @@
+"""``python -m gyf.cli``: the gyf command."""
+
+import sys
+
+from gyf.cli import main
+
+sys.exit(main())

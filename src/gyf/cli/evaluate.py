@@ -1,0 +1,261 @@
+"""Evaluation commands: gyf eval, suite, bench, render, model and reproduce."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated
+
+import tyro
+
+from gyf.cli.checks import check_checkpoint, check_delay, check_impratio, check_names, check_writable_dir
+from gyf.errors import UserError
+
+
+@dataclass(frozen=True)
+class EvalCmd:
+    """Run a controller on a scenario and write rollouts.csv, summary.json and series.npz."""
+
+    controller: str = "damping"
+    """Controller name (damping, hold, hold-regular, hold-reversed, transition, standing, recovery)."""
+    checkpoint: Path | None = None
+    """Policy file or training checkpoint for a learned controller (default: the shipped policy)."""
+    scenario: str = "drop"
+    """stage, ball, ball3, drop, standup, reversed, or a training distribution (train, train_air, ...)."""
+    working: str = "standing"
+    """Working policy that drives before the handover in stage and ball (the shipped standing policy; 'hold' holds the pose by PD)."""
+    rollouts: int = 100
+    seed: int = 0
+    out: Path = Path("runs/eval")
+    envs: int = 250
+    """Environments stepped together (memory and speed; results depend on it only through the seed stream)."""
+    randomize: bool = True
+    """Domain randomization (friction, restitution, Kp/Kd, trunk mass and CoM)."""
+    noise: bool = True
+    """Observation noise."""
+    action_delay_s: float = 0.02
+    impratio: float = 100.0
+    """Contact model's frictional/normal impedance ratio (the report's 100; training uses 10)."""
+    policy: Annotated[tuple[str, ...], tyro.conf.UseAppendAction] = ()
+    """NAME=FILE replaces a shipped policy wherever the controller loads it, e.g. transition=runs/train/transition/model_latest.pt inside gyf; repeat the flag for several."""
+    threads: int = 2
+
+
+@dataclass(frozen=True)
+class SuiteCmd:
+    """Every evaluation scenario with every listed controller; writes a markdown table."""
+
+    controllers: tuple[str, ...] = ("damping", "standing", "transition", "gyf")
+    scenarios: tuple[str, ...] = ("stage", "ball", "drop")
+    rollouts: int = 5000
+    seed: int = 0
+    out: Path = Path("runs/suite")
+    """Its cells go to OUT/cells (reused when rerun, as gyf reproduce's), the table to OUT/results.md."""
+    envs: int = 250
+    threads: int = 2
+
+
+@dataclass(frozen=True)
+class BenchCmd:
+    """Environment vs raw MuJoCo throughput on the same model; last line is the ratio."""
+
+    envs: int = 64
+    seed: int = 0
+    threads: int = 2
+    repeats: int = 3
+
+
+@dataclass(frozen=True)
+class RenderCmd:
+    """Render one rollout offscreen to an mp4."""
+
+    controller: str = "damping"
+    checkpoint: Path | None = None
+    scenario: str = "drop"
+    seed: int = 0
+    out: Path = Path("runs/rollout.mp4")
+    working: str = "standing"
+    """Working policy that drives before the handover in stage and ball (the shipped standing policy; 'hold' holds the pose by PD)."""
+    strip: Path | None = None
+    """Also write 8 evenly spaced frames side by side to this PNG."""
+    width: int = 640
+    height: int = 480
+
+
+@dataclass(frozen=True)
+class ModelCmd:
+    """Write the generated Go1 MJCF (with optional stage and ball) to a file."""
+
+    out: Path = Path("go1.xml")
+    stage: bool = False
+    ball: bool = False
+
+
+def _env_cfg(cmd: EvalCmd):
+    from gyf.sim.randomization import RandomizationCfg
+    from gyf.tasks.fall_env import EnvCfg
+    from gyf.tasks.observations import NoiseCfg
+
+    return EnvCfg(
+        num_envs=cmd.envs,
+        action_delay_s=cmd.action_delay_s,
+        nthread=cmd.threads,
+        noise=NoiseCfg(enabled=cmd.noise),
+        randomization=RandomizationCfg(enabled=cmd.randomize),
+        impratio=cmd.impratio,
+    )
+
+
+def _policy_overrides(entries: tuple[str, ...], controller: str, working: str) -> dict[str, Path]:
+    """``--policy NAME=FILE`` entries as {name: file}; each name must be a policy the controller
+    (or the working policy that stands in before the handover) loads."""
+    from gyf.controllers.registry import policies_used
+
+    used = tuple(dict.fromkeys((*policies_used(controller), *policies_used(working))))
+    out = {}
+    for entry in entries:
+        name, sep, file = entry.partition("=")
+        if not sep or not file:
+            raise UserError(f"--policy expects NAME=FILE, got {entry!r}")
+        if name not in used:
+            loads = ", ".join(used) if used else "none"
+            raise UserError(f"controller {controller!r} loads no policy {name!r} (it loads: {loads})")
+        if not Path(file).is_file():
+            raise UserError(f"policy file {file!r} not found")
+        out[name] = Path(file)
+    return out
+
+
+def run_eval(cmd: EvalCmd) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    from gyf.evaluation.runner import METRIC_KEYS, run_rollouts, write_results
+
+    check_names(cmd.controller, cmd.scenario)
+    check_names(cmd.working, cmd.scenario)
+    check_checkpoint(cmd.controller, cmd.checkpoint)
+    check_delay(cmd.action_delay_s)
+    check_impratio(cmd.impratio, "--impratio")
+    policies = _policy_overrides(cmd.policy, cmd.controller, cmd.working)
+    for name in ("rollouts", "envs", "threads"):
+        if getattr(cmd, name) <= 0:
+            raise UserError(f"--{name} must be positive, got {getattr(cmd, name)}")
+    check_writable_dir(cmd.out)
+    result = run_rollouts(
+        cmd.controller,
+        cmd.scenario,
+        cmd.rollouts,
+        cmd.seed,
+        _env_cfg(cmd),
+        checkpoint=cmd.checkpoint,
+        working=cmd.working,
+        policies=policies,
+    )
+    write_results(result, cmd.out)
+    s = result.summary
+    table = Table(title=f"{cmd.controller} on {cmd.scenario}: {cmd.rollouts} rollouts, seed {cmd.seed}")
+    table.add_column("metric")
+    table.add_column("mean", justify="right")
+    table.add_column("std", justify="right")
+    table.add_column("paper protocol mean", justify="right")
+    table.add_column("std", justify="right")
+
+    def num(v):
+        return "-" if v is None else f"{v:.1f}"
+
+    for k in METRIC_KEYS:
+        p = s["paper_protocol"][k]
+        table.add_row(k, num(s[k]["mean"]), num(s[k]["std"]), num(p["mean"]), num(p["std"]))
+    for mode, frac in s["final_mode_fraction"].items():
+        table.add_row(f"final mode {mode}", f"{100 * frac:.1f} %", "")
+    top = list(s["peak_contact_body_fraction"].items())[:3]
+    if top:
+        table.add_row("peak contact borne by", ", ".join(f"{b} {100 * f:.0f} %" for b, f in top), "")
+    if "standing_at_disturbance_fraction" in s:
+        table.add_row(
+            "on the hind feet when the disturbance came", f"{100 * s['standing_at_disturbance_fraction']:.1f} %", ""
+        )
+    if "standing_success_fraction" in s:
+        table.add_row(
+            "standing success (up within 2 s, up at the end)", f"{100 * s['standing_success_fraction']:.1f} %", ""
+        )
+    table.add_row("unstable resets", str(s["unstable_resets"]), "")
+    Console().print(table)
+    print(f"wrote {cmd.out}/rollouts.csv, summary.json, series.npz in {s['wall_s']:.1f} s")
+
+
+def run_suite(cmd: SuiteCmd) -> None:
+    from gyf.evaluation.report.cells import ReproduceCfg
+    from gyf.evaluation.suite import suite
+
+    for c in cmd.controllers:
+        for sc in cmd.scenarios:
+            check_names(c, sc)
+    if cmd.rollouts <= 0 or cmd.envs <= 0 or cmd.threads <= 0:
+        raise UserError("--rollouts, --envs and --threads must be positive")
+    check_writable_dir(cmd.out)
+    cfg = ReproduceCfg(rollouts=cmd.rollouts, seed=cmd.seed, out=cmd.out, envs=cmd.envs, threads=cmd.threads)
+    out = suite(cfg, cmd.controllers, cmd.scenarios)
+    print(out.read_text())
+    print(f"wrote {out} and the cells in {cmd.out / 'cells'}")
+
+
+def run_bench(cmd: BenchCmd) -> None:
+    from gyf.evaluation.bench import bench
+
+    if cmd.envs <= 0 or cmd.threads <= 0 or cmd.repeats <= 0:
+        raise UserError("--envs, --threads and --repeats must be positive")
+    r = bench(cmd.envs, cmd.seed, cmd.threads, cmd.repeats)
+    print(f"envs {cmd.envs}, threads {cmd.threads}, best of {cmd.repeats}")
+    print(f"raw MuJoCo:  {r.raw_substeps_per_s:,.0f} physics substeps/s")
+    print(f"environment: {r.env_substeps_per_s:,.0f} physics substeps/s")
+    print(
+        f"(alternative: thread pool over MjData, raw physics + recording: {r.threadpool_substeps_per_s:,.0f} substeps/s)"
+    )
+    print(f"throughput ratio env/raw: {r.ratio:.2f}")
+
+
+def run_reproduce(cfg, command: str) -> None:
+    """``gyf reproduce``: the paper's tables and figures (gyf/evaluation/report/)."""
+    from gyf.evaluation.report import reproduce, resolve_policies
+
+    resolve_policies(cfg.policies)  # a missing policy fails before anything is written
+    check_writable_dir(Path(cfg.out))
+    report = reproduce(cfg, command)
+    print(f"wrote {report} with its figures and CSVs in {cfg.out}")
+
+
+def run_render(cmd: RenderCmd) -> None:
+    from gyf.evaluation.video import render_rollout
+
+    check_names(cmd.controller, cmd.scenario)
+    check_names(cmd.working, cmd.scenario)
+    check_checkpoint(cmd.controller, cmd.checkpoint)
+    if cmd.out.suffix.lower() != ".mp4":
+        raise UserError(f"--out must end in .mp4, got {str(cmd.out)!r}")
+    if cmd.width <= 0 or cmd.height <= 0:
+        raise UserError("--width and --height must be positive")
+    check_writable_dir(cmd.out.parent)
+    if cmd.strip is not None and cmd.strip.suffix.lower() != ".png":
+        raise UserError(f"--strip must end in .png, got {str(cmd.strip)!r}")
+    frames = render_rollout(
+        cmd.controller,
+        cmd.scenario,
+        cmd.seed,
+        cmd.out,
+        cmd.width,
+        cmd.height,
+        checkpoint=cmd.checkpoint,
+        strip=cmd.strip,
+        working=cmd.working,
+    )
+    print(f"wrote {cmd.out} ({frames} frames at 50 fps)")
+
+
+def run_model(cmd: ModelCmd) -> None:
+    from gyf.robot.go1_model import SceneCfg, go1_xml
+
+    check_writable_dir(cmd.out.parent if str(cmd.out.parent) else Path("."))
+    cmd.out.write_text(go1_xml(SceneCfg(stage=cmd.stage, ball=cmd.ball)))
+    print(f"wrote {cmd.out}")

@@ -1,0 +1,97 @@
+"""Typed command configs from flags and config files: tyro for flags, a typed loader for TOML/JSON.
+
+``--config FILE`` (TOML or JSON) sets a command's defaults and flags override the file; an
+unknown key or a value of the wrong type is one ``UserError`` line.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import io
+import json
+import re
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import tyro
+
+from gyf.errors import UserError
+
+
+def load_config(cls: type, path: Path, base: Any = None) -> Any:
+    """A ``cls`` instance with the defaults (or ``base``) overridden by a TOML or JSON file."""
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise UserError(f"cannot read config file {str(path)!r}: {e.strerror or e}") from None
+    try:
+        data = json.loads(text) if path.suffix.lower() == ".json" else tomllib.loads(text)
+    except (json.JSONDecodeError, tomllib.TOMLDecodeError) as e:
+        raise UserError(f"malformed config file {str(path)!r}: {e}") from None
+    if not isinstance(data, dict):
+        raise UserError(f"malformed config file {str(path)!r}: expected a table of keys")
+    return apply_config(cls() if base is None else base, data, f"config file {str(path)!r}", "")
+
+
+def apply_config(base: Any, data: dict, where: str, prefix: str) -> Any:
+    """``base`` with the values of ``data`` (nested tables for nested configs), type-checked."""
+    fields = {f.name for f in dataclasses.fields(base)}
+    unknown = sorted(set(data) - fields)
+    if unknown:
+        raise UserError(
+            f"{where}: unknown key(s) {', '.join(prefix + k for k in unknown)} (valid: {', '.join(sorted(fields))})"
+        )
+    values = {}
+    for key, value in data.items():
+        default = getattr(base, key)
+        if dataclasses.is_dataclass(default):
+            if not isinstance(value, dict):
+                raise UserError(f"{where}: key {prefix + key!r} must be a table")
+            values[key] = apply_config(default, value, where, f"{prefix}{key}.")
+            continue
+        if isinstance(default, Path) or (default is None and isinstance(value, str)):
+            value = Path(value) if isinstance(value, str) else value
+        elif isinstance(default, tuple) and isinstance(value, list):
+            value = tuple(value)
+        ok = default is None or (
+            isinstance(default, bool) == isinstance(value, bool) and isinstance(value, type(default))
+        )
+        if not ok and isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
+            value, ok = float(value), True
+        if not ok:
+            raise UserError(f"{where}: key {prefix + key!r} must be {type(default).__name__}, got {value!r}")
+        values[key] = value
+    return dataclasses.replace(base, **values)
+
+
+def tyro_error_line(text: str) -> str:
+    """The first message line of tyro's boxed error output."""
+    for line in text.splitlines():
+        line = re.sub(r"[\u2500-\u257f|]", "", line).strip()
+        if re.fullmatch(r"[-+ ]*", line) or re.fullmatch(r"[-+ ]*[A-Z][a-z ]+[-+ ]*", line):
+            continue  # box borders and the box title
+        if line:
+            return line
+    return "invalid arguments"
+
+
+def parse(name: str, cls: type, argv: list[str], default: Any = None) -> Any:
+    default = cls() if default is None else default
+    if "--config" in argv:
+        i = argv.index("--config")
+        if i + 1 >= len(argv):
+            raise UserError("--config needs a file path")
+        default = load_config(cls, Path(argv[i + 1]), default)
+        argv = argv[:i] + argv[i + 2 :]
+    if "-h" in argv or "--help" in argv:
+        return tyro.cli(cls, args=argv, default=default, prog=f"gyf {name}")
+    buf = io.StringIO()
+    try:
+        with contextlib.redirect_stderr(buf), contextlib.redirect_stdout(buf):
+            return tyro.cli(cls, args=argv, default=default, prog=f"gyf {name}")
+    except SystemExit as e:
+        if e.code:
+            raise UserError(tyro_error_line(buf.getvalue())) from None
+        raise

@@ -1,0 +1,50 @@
+"""Training checkpoints: reading one to resume or fine-tune from, and shipping its actor as a policy file."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+
+from gyf.controllers.policy import load_actor, policy_file_from_checkpoint
+from gyf.errors import UserError
+from gyf.policy_store import shipped_policy_path
+from gyf.robot.go1_model import IMPRATIO
+
+
+def _load(path: Path) -> dict:
+    if not path.is_file():
+        raise UserError(f"checkpoint {str(path)!r} not found")
+    try:
+        return torch.load(path, weights_only=False, map_location="cpu")
+    except Exception as e:  # noqa: BLE001 - any unreadable file is the user's to fix
+        raise UserError(f"cannot read checkpoint {str(path)!r}: {e}") from None
+
+
+def saved_train_cfg(path: Path) -> dict:
+    """The config a checkpoint was trained with, migrated to today's fields, without the run's own
+    resume/init flags: the defaults of a resumed run."""
+    data = _load(path)
+    if not isinstance(data, dict) or "train_cfg" not in data:
+        raise UserError(f"{str(path)!r} is not a training checkpoint")
+    cfg = {k: v for k, v in data["train_cfg"].items() if k not in ("resume", "init_from", "init_std")}
+    if "impratio" not in cfg.get("task", {}):
+        # Runs from before the field existed stepped the model's contact model: continue so.
+        cfg["task"] = {**cfg.get("task", {}), "impratio": IMPRATIO}
+    return cfg
+
+
+def check_init_checkpoint(path: Path) -> None:
+    """--init-from needs an rsl-rl training checkpoint (actor and critic)."""
+    data = _load(path)
+    if not isinstance(data, dict) or "critic_state_dict" not in data:
+        raise UserError(f"{str(path)!r} is not a training checkpoint (a shipped policy file has no critic)")
+
+
+def ship(checkpoint: Path, name: str, command: str) -> tuple[Path, dict]:
+    """Copy the checkpoint's actor into the package as shipped policy ``name``; returns (file, its record)."""
+    load_actor(checkpoint)  # validates existence and shapes
+    data = policy_file_from_checkpoint(_load(checkpoint), command)
+    out = shipped_policy_path(name)
+    torch.save(data, out)
+    return out, data
