@@ -1,16 +1,15 @@
 """Bad input: one line on stderr naming the problem, exit status 2, no traceback."""
 
 import json
-import subprocess
-import sys
 
 import pytest
 
 from gyf.cli import main
+from gyf_cli import run_gyf
 
 
 def run_cli(*args):
-    p = subprocess.run([sys.executable, "-m", "gyf.cli", *args], capture_output=True, text=True, timeout=120)
+    p = run_gyf(*args, timeout=120)
     return p.returncode, p.stdout, p.stderr
 
 

@@ -5,7 +5,7 @@ import pytest
 
 from gyf.robot import go1_constants as c
 from gyf.robot.go1_model import PHYSICS_DT_S, SceneCfg
-from gyf.sim.batch_sim import SUBSTEPS, BatchSim, SimCfg
+from gyf.sim.batch_sim import BatchSim, SimCfg
 from gyf.sim.physics import jerk_magnitude, kinematic_acc
 from gyf.sim.randomization import RandomizationCfg, apply_randomization
 from gyf.tasks.modes import REGULAR, REVERSED, Mode, classify_modes
@@ -95,9 +95,15 @@ def test_action_delay_of_20_ms_applies_the_previous_action():
 
 
 def test_half_step_delay_switches_target_mid_step():
+    """10 ms delay: the step's first two substeps still track the old target, the last two the new one."""
     sim = BatchSim(SimCfg(num_envs=1, action_delay_s=0.01))
     np.testing.assert_array_equal(sim._ctrl_slot, [1, 1, 0, 0])
-    assert SUBSTEPS == 4
+    start(sim, 1.0, REGULAR)
+    target = REGULAR.q.copy()
+    target[0] += 0.3  # the FR hip: 20 N·m/rad x 0.3 rad = 6 N·m once it applies
+    rec = sim.step(target[None])
+    hip = rec.torque[0, :, 0]
+    assert np.abs(hip[:2]).max() < 0.5 and (hip[2:] > 5.0).all()
 
 
 def test_unstable_simulation_is_detected():

@@ -1,8 +1,6 @@
 """The planner: labelling rules, data collection, network, supervised training and its command."""
 
 import json
-import subprocess
-import sys
 from dataclasses import replace
 
 import numpy as np
@@ -37,6 +35,7 @@ from gyf.tasks.observations import ANG_VEL, FOOT_CONTACT, GRAVITY, OBS_DIM, OBS_
 from gyf.tasks.scenarios import get_scenario
 from gyf.training.planner_data import PlannerDataCfg, collect, com_height_m, load_dataset, save_dataset
 from gyf.training.planner_train import PlannerTrainCfg, fit, loss_terms, outputs, split_rollouts
+from gyf_cli import run_gyf
 
 # Low-level controllers that need no trained file besides the shipped transition policy; the
 # regular pose held by PD is knocked over by the ball, so the rollouts fall.
@@ -351,10 +350,7 @@ def test_train_planner_end_to_end_and_ship(tmp_path, monkeypatch, capsys):
     ],
 )
 def test_train_planner_bad_input_is_one_line(args, needle, tmp_path):
-    p = subprocess.run(
-        [sys.executable, "-m", "gyf.cli", "train", "planner", "--log-dir", str(tmp_path), *args],
-        capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
+    p = run_gyf("train", "planner", "--log-dir", tmp_path, *args, timeout=120)
     lines = p.stderr.strip().splitlines()
     assert p.returncode == 2 and len(lines) == 1 and needle in lines[0], p.stderr
 

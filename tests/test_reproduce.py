@@ -2,8 +2,6 @@
 
 import csv
 import re
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -31,6 +29,7 @@ from gyf.tasks.modes import STANDING
 from gyf.tasks.observations import OBS_HISTORY_DIM, projected_gravity
 from gyf.tasks.scenarios import get_scenario
 from gyf.tasks.starts import PHASE_STARTS, RELEASE_PITCHES_DEG
+from gyf_cli import run_gyf
 
 ROLLOUTS = 50
 
@@ -181,7 +180,7 @@ def test_guardian_variants_put_damping_or_the_ablation_policy_in_the_transition_
 
 
 def _gyf(*args):
-    return subprocess.run([sys.executable, "-m", "gyf.cli", *args], capture_output=True, text=True, timeout=600)
+    return run_gyf(*args, timeout=600)
 
 
 def test_missing_policy_is_one_line_naming_the_file_and_its_command(tmp_path, dev_policies):

@@ -24,6 +24,7 @@ from gyf.tasks.starts import sample_near_standing
 from gyf.tasks.transition import TransitionTask, TransitionTaskCfg
 from gyf.training.config import TRAIN_CFGS, TrainCfg
 from gyf.training.trainer import build, init_weights, train
+from gyf_cli import run_gyf
 
 TINY = TrainCfg(task=TransitionTaskCfg(num_envs=8, episode_s=0.2), num_steps_per_env=6, max_iterations=2)
 
@@ -96,7 +97,7 @@ def test_mismatched_and_missing_checkpoints_are_rejected(trained, tmp_path):
 
 
 def run_cli(*args):
-    p = subprocess.run([sys.executable, "-m", "gyf.cli", *args], capture_output=True, text=True, timeout=300)
+    p = run_gyf(*args, timeout=300)
     return p.returncode, p.stderr.strip().splitlines()
 
 

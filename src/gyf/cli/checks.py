@@ -14,7 +14,9 @@ def check_impratio(impratio: float, flag: str) -> None:
 
 
 def check_delay(delay_s: float) -> None:
-    steps = delay_s / 0.005
+    from gyf.robot.go1_model import PHYSICS_DT_S
+
+    steps = delay_s / PHYSICS_DT_S
     if delay_s < 0 or abs(steps - round(steps)) > 1e-9:
         raise UserError(f"action delay must be a non-negative multiple of the 5 ms physics step, got {delay_s} s")
 

@@ -18,7 +18,7 @@ import numpy as np
 from mujoco import batch as mjbatch
 
 from gyf.evaluation.runner import run_rollouts
-from gyf.sim.batch_sim import SUBSTEPS
+from gyf.sim.batch_sim import CONTROL_DT_S, SUBSTEPS
 from gyf.tasks.fall_env import EnvCfg
 from gyf.tasks.kinematics import Kinematics
 from gyf.tasks.modes import REGULAR
@@ -93,7 +93,7 @@ def env_throughput(num_envs: int, seed: int, nthread: int) -> float:
 
 def bench(num_envs: int = 64, seed: int = 0, nthread: int = 2, repeats: int = 3) -> BenchResult:
     """Best of ``repeats`` for each side, interleaved so both see the same machine load."""
-    steps = int(round(get_scenario("drop").horizon_s / 0.02))
+    steps = int(round(get_scenario("drop").horizon_s / CONTROL_DT_S))
     raw, env, pool = [], [], []
     for _ in range(repeats):
         raw.append(raw_throughput(num_envs, steps, seed, nthread))

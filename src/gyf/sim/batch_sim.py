@@ -129,7 +129,6 @@ class BatchSim:
         self.trunk_id = m.body("trunk").id
         self.foot_body_ids = np.array([m.body(f).id for f in c.FOOT_NAMES])
         robot = [i for i in range(m.nbody) if m.body_rootid[i] == self.trunk_id]
-        self.robot_body_ids = np.array(robot)
         self.non_foot_body_ids = np.array([i for i in robot if i not in self.foot_body_ids])
         self.ground_geom_ids = np.array(
             [m.geom(g).id for g in ("floor", "stage") if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g) >= 0]
@@ -140,7 +139,6 @@ class BatchSim:
             self.ball_qpos_adr = int(jnt.qposadr[0])
             self.ball_qvel_adr = int(jnt.dofadr[0])
             self.ball_body_id = m.body("ball").id
-        self.robot_qpos = slice(0, 19)
         self.robot_qvel = slice(0, 18)
         self.sensed_body_ids = np.array([m.body(b).id for b in SENSED_BODIES])
         self.sensed_body_mass = m.body_mass[self.sensed_body_ids].copy()  # nominal (B,)

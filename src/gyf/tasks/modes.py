@@ -3,7 +3,7 @@
 Nominal state of a mode = (joint angles q (12,), trunk height h (m), projected
 gravity g (3,)), the target of the transition rewards. Heights are where the
 trunk origin settles under the default PD (Kp 20, Kd 0.5) holding q on flat
-ground (measured by ``tests/test_modes.py``); see ``docs/simulation.md`` for
+ground (pinned by ``test_pd_holds_flat_mode_pose_at_its_height`` in ``tests/test_physics.py``); see ``docs/simulation.md`` for
 how each pose was chosen.
 """
 

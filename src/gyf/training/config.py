@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import asdict, dataclass, field, make_dataclass
 from pathlib import Path
 
@@ -79,6 +80,11 @@ def _train_cfg_type(name: str, spec: TaskSpec) -> type[TrainCfg]:
 
 
 TRAIN_CFGS: dict[str, type[TrainCfg]] = {name: _train_cfg_type(name, spec) for name, spec in TASKS.items()}
+
+
+def cfg_to_dict(cfg) -> dict:
+    """A (nested) config dataclass as JSON-ready values, for checkpoints and logs."""
+    return json.loads(json.dumps(asdict(cfg), default=str))
 
 
 def rsl_rl_cfg(cfg: TrainCfg) -> dict:

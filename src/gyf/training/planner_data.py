@@ -44,6 +44,7 @@ from gyf.tasks.modes import Mode
 from gyf.tasks.observations import OBS_HISTORY_DIM, NoiseCfg
 from gyf.tasks.scenarios import get_scenario
 from gyf.tasks.starts import PLANNER_BALL_PROBABILITY, PLANNER_HORIZON_S, PLANNER_WORKING_S
+from gyf.training.config import cfg_to_dict
 
 # Rollout ends (``PlannerDataset.rollout_end``).
 END_TIME_CAP = 0
@@ -139,10 +140,6 @@ def com_height_m(sim: BatchSim) -> np.ndarray:
     subtree_com = sim.batch.bind("subtree_com")  # (n, nbody, 3), refreshed by every batch call after this one
     sim.batch.forward(None, stage=mujoco.mjtStage.mjSTAGE_POS)
     return subtree_com[:, sim.trunk_id, 2].copy()
-
-
-def cfg_to_dict(cfg) -> dict:
-    return json.loads(json.dumps(dataclasses.asdict(cfg), default=str))
 
 
 class _RolloutBuffer:

@@ -28,7 +28,8 @@ from gyf.controllers.planner import PlannerNet, planner_input, planner_record
 from gyf.controllers.planner_rules import NUM_SKILLS, Skill
 from gyf.errors import UserError
 from gyf.policy_store import shipped_policy_path
-from gyf.training.planner_data import PlannerDataCfg, PlannerDataset, cfg_to_dict, collect, load_dataset, save_dataset
+from gyf.training.config import cfg_to_dict
+from gyf.training.planner_data import PlannerDataCfg, PlannerDataset, collect, load_dataset, save_dataset
 
 PLANNER_FILE = "planner.pt"
 

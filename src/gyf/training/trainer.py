@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import contextlib
 import csv
-import dataclasses
 import io
 import json
 import signal
@@ -28,7 +27,7 @@ from torch.utils.tensorboard import SummaryWriter
 from gyf.tasks.actions import NUM_ACTIONS
 from gyf.tasks.registry import task_for
 from gyf.tasks.rl_task import RLTask
-from gyf.training.config import TrainCfg, rsl_rl_cfg
+from gyf.training.config import TrainCfg, cfg_to_dict, rsl_rl_cfg
 from gyf.training.vec_env import GyfVecEnv
 
 CHECKPOINT_LATEST = "model_latest.pt"
@@ -53,10 +52,6 @@ class TrainReport:
     segment_samples_per_s: float
     collect_fraction: float
     checkpoint: Path
-
-
-def cfg_to_dict(cfg: TrainCfg) -> dict:
-    return json.loads(json.dumps(dataclasses.asdict(cfg), default=str))
 
 
 def build(cfg: TrainCfg, seed_offset: int = 0) -> tuple[GyfVecEnv, PPO]:

@@ -1,0 +1,44 @@
+"""The stable-mode classifier on hand-built states at and around its thresholds."""
+
+import numpy as np
+import pytest
+
+from gyf.tasks.modes import REGULAR, REVERSED, STANDING, Mode, ModeThresholds, classify_modes
+
+TH = ModeThresholds()
+FEET = np.ones((1, 4), dtype=bool)
+HIND = np.array([[False, False, True, True]])
+STILL = np.zeros((1, 3))
+
+
+def mode(height, g, feet=FEET, v=STILL, w=STILL):
+    return int(classify_modes(np.array([height]), np.array([g], dtype=float), v, w, feet)[0])
+
+
+def test_each_nominal_state_is_its_mode():
+    assert mode(REGULAR.height_m, REGULAR.gravity_b) == Mode.REGULAR
+    assert mode(REVERSED.height_m, REVERSED.gravity_b) == Mode.REVERSED
+    assert mode(STANDING.height_m, STANDING.gravity_b, feet=HIND) == Mode.STANDING
+
+
+def test_flat_modes_need_the_tilt_strictly_inside_the_band():
+    tilt = np.sqrt(1 - TH.gz_flat**2)
+    assert mode(0.28, [tilt, 0.0, -TH.gz_flat]) == Mode.NONE  # exactly at |g_z| = 0.8
+    assert mode(0.28, [tilt - 0.01, 0.0, -TH.gz_flat - 0.01]) == Mode.REGULAR
+
+
+def test_a_robot_lying_on_its_belly_or_with_a_foot_up_is_not_regular():
+    assert mode(0.6 * REGULAR.height_m - 0.001, REGULAR.gravity_b) == Mode.NONE  # trunk on the ground
+    assert mode(REGULAR.height_m, REGULAR.gravity_b, feet=np.array([[True, True, True, False]])) == Mode.NONE
+
+
+@pytest.mark.parametrize("v,w", [([0.51, 0.0, 0.0], [0.0, 0.0, 0.0]), ([0.0, 0.0, 0.0], [0.0, 1.51, 0.0])])
+def test_a_moving_robot_is_in_no_mode(v, w):
+    assert mode(REGULAR.height_m, REGULAR.gravity_b, v=np.array([v]), w=np.array([w])) == Mode.NONE
+
+
+def test_standing_needs_both_hind_feet_down_and_both_front_feet_up():
+    g = STANDING.gravity_b
+    assert mode(STANDING.height_m, g, feet=np.array([[True, False, True, True]])) == Mode.NONE
+    assert mode(STANDING.height_m, g, feet=np.array([[False, False, True, False]])) == Mode.NONE
+    assert mode(STANDING.height_m, [-0.85, 0.0, -0.527], feet=HIND) == Mode.NONE  # nose up, but |g_z| > 0.5
