@@ -25,17 +25,27 @@ def run_cli(*args):
         (["eval", "--no-such-flag"], "Unrecognized options"),
         (["render", "--out", "clip.gif"], "--out must end in .mp4"),
         (["fly"], "unknown command 'fly'"),
-        (["eval", "--action-delay-s", "0.013"], "multiple of the 5 ms physics step"),
-        (["eval", "--action-delay-s", "-0.02"], "multiple of the 5 ms physics step"),
+        (
+            ["eval", "--env.sim.action-delay-s", "0.013"],
+            "--env.sim.action-delay-s must be a non-negative multiple of the 0.005 s",
+        ),
+        (["eval", "--env.sim.action-delay-s", "-0.02"], "--env.sim.action-delay-s must be a non-negative multiple"),
+        (["eval", "--env.sim.num-envs", "0"], "--env.sim.num-envs must be positive"),
+        (["eval", "--env.randomization.friction", "0", "1"], "--env.randomization.friction must be positive"),
+        (["eval", "--env.noise.gravity", "-1"], "--env.noise.gravity must be a non-negative half-width"),
         (["eval", "--controller", "damping", "--checkpoint", "x.pt"], "takes no --checkpoint"),
-        (["eval", "--impratio", "0"], "--impratio must be a positive number"),
+        (["eval", "--env.sim.impratio", "0"], "--env.sim.impratio must be a positive number"),
         (["eval", "--controller", "gyf", "--policy", "transition"], "--policy expects NAME=FILE"),
         (
             ["eval", "--controller", "damping", "--policy", "transition=x.pt"],
             "loads no policy 'transition' (it loads: standing)",
         ),
         (["eval", "--controller", "gyf", "--policy", "transition=/no/t.pt"], "policy file '/no/t.pt' not found"),
-        (["train", "transition", "--task.impratio", "nan"], "--task.impratio must be a positive number"),
+        (
+            ["train", "transition", "--task.env.sim.impratio", "nan"],
+            "--task.env.sim.impratio must be a positive number",
+        ),
+        (["train", "planner", "--collect.env.sim.nthread", "0"], "--collect.env.sim.nthread must be positive"),
         (["train", "transition", "--task.scenario", "moon"], "unknown scenario 'moon'"),
         (["train", "transition", "--resume=/no/such.pt"], "checkpoint '/no/such.pt' not found"),
         (["curves", "--progress", "/no/progress.csv"], "not found"),
@@ -71,8 +81,10 @@ def test_malformed_and_unknown_config_files(tmp_path, capsys):
 def test_config_file_sets_defaults_and_flags_override(tmp_path):
     cfg = tmp_path / "eval.toml"
     out = tmp_path / "res"
-    cfg.write_text(f'controller = "hold"\nscenario = "drop"\nrollouts = 3\nenvs = 3\nseed = 7\nout = "{out}"\n')
-    assert main(["eval", "--config", str(cfg), "--rollouts", "2", "--envs", "2"]) == 0
+    cfg.write_text(
+        f'controller = "hold"\nscenario = "drop"\nrollouts = 3\nseed = 7\nout = "{out}"\n[env.sim]\nnum_envs = 3\n'
+    )
+    assert main(["eval", "--config", str(cfg), "--rollouts", "2", "--env.sim.num-envs", "2"]) == 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["controller"] == "hold" and summary["seed"] == 7 and summary["rollouts"] == 2
 

@@ -6,13 +6,14 @@ import json
 import numpy as np
 
 from gyf.evaluation.runner import METRIC_KEYS, run_rollouts, write_results
+from gyf.sim.batch_sim import SimCfg
 from gyf.sim.command import PDCommand
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.modes import REGULAR
 from gyf.tasks.safety import SafetyPeaks
 from gyf.tasks.scenarios import get_scenario
 
-SMALL = EnvCfg(num_envs=8)
+SMALL = EnvCfg(SimCfg(num_envs=8))
 
 
 def test_same_seed_same_numbers_other_seed_other_numbers():
@@ -25,7 +26,7 @@ def test_same_seed_same_numbers_other_seed_other_numbers():
 
 
 def test_damping_drop_numbers_are_physical():
-    r = run_rollouts("damping", "drop", 16, seed=0, env_cfg=EnvCfg(num_envs=16), show_progress=False)
+    r = run_rollouts("damping", "drop", 16, seed=0, env_cfg=EnvCfg(SimCfg(num_envs=16)), show_progress=False)
     s = r.summary
     # A 12.7 kg robot dropped 0.1 m: impacts of hundreds of newtons, accelerations of several g.
     assert 200 < s["peak_contact_force_n"]["mean"] < 5000
@@ -37,7 +38,7 @@ def test_damping_drop_numbers_are_physical():
 
 
 def test_eval_writes_csv_summary_and_series(tmp_path):
-    r = run_rollouts("hold", "ball", 4, seed=0, env_cfg=EnvCfg(num_envs=4), show_progress=False, working="hold")
+    r = run_rollouts("hold", "ball", 4, seed=0, env_cfg=EnvCfg(SimCfg(num_envs=4)), show_progress=False, working="hold")
     write_results(r, tmp_path)
     summary = json.loads((tmp_path / "summary.json").read_text())
     for key in (*METRIC_KEYS, "final_mode_fraction", "unstable_resets", "rollouts", "seed", "controller", "scenario"):
@@ -52,7 +53,7 @@ def test_eval_writes_csv_summary_and_series(tmp_path):
 
 
 def test_ball_hands_over_at_contact_and_is_removed():
-    env = FallEnv(get_scenario("ball"), EnvCfg(num_envs=4), seed=0)
+    env = FallEnv(get_scenario("ball"), EnvCfg(SimCfg(num_envs=4)), seed=0)
     env.reset()
     assert not env.active.any()
     hold = PDCommand(np.tile(env.initial_q_target[0], (4, 1)), np.ones(4))
@@ -65,7 +66,7 @@ def test_ball_hands_over_at_contact_and_is_removed():
 
 
 def test_unstable_env_is_reset_and_counted():
-    env = FallEnv(get_scenario("drop"), EnvCfg(num_envs=3), seed=0)
+    env = FallEnv(get_scenario("drop"), EnvCfg(SimCfg(num_envs=3)), seed=0)
     env.reset()
     env.sim.qvel[2, 6] = np.inf
     out = env.step(PDCommand(np.tile(REGULAR.q, (3, 1)), np.ones(3)))
@@ -85,7 +86,9 @@ def test_peaks_count_only_from_the_handover():
 
 
 def test_series_keep_every_step_before_the_handover():
-    r = run_rollouts("damping", "ball", 2, seed=0, env_cfg=EnvCfg(num_envs=2), show_progress=False, working="hold")
+    r = run_rollouts(
+        "damping", "ball", 2, seed=0, env_cfg=EnvCfg(SimCfg(num_envs=2)), show_progress=False, working="hold"
+    )
     # 4 s at 200 Hz. PD-holding the standing pose topples within the 1 s before the ball: the series
     # records those impacts, the peaks (from the ball's first contact on) do not count them.
     assert r.contact_series_n.shape == (2, 200 * 4)
@@ -93,13 +96,15 @@ def test_series_keep_every_step_before_the_handover():
 
 
 def test_ball_scenario_records_the_working_policy():
-    r = run_rollouts("damping", "ball", 2, seed=0, env_cfg=EnvCfg(num_envs=2), show_progress=False, working="hold")
+    r = run_rollouts(
+        "damping", "ball", 2, seed=0, env_cfg=EnvCfg(SimCfg(num_envs=2)), show_progress=False, working="hold"
+    )
     assert r.summary["working_policy"] == "hold"
     assert (r.peaks["peak_contact_force_n"] > 10.0).all()
 
 
 def test_standup_reports_standing_success():
-    r = run_rollouts("hold-regular", "standup", 2, seed=0, env_cfg=EnvCfg(num_envs=2), show_progress=False)
+    r = run_rollouts("hold-regular", "standup", 2, seed=0, env_cfg=EnvCfg(SimCfg(num_envs=2)), show_progress=False)
     assert r.summary["standing_success_fraction"] == 0.0  # holding the regular pose never stands up
     assert r.summary["final_mode_fraction"]["regular"] == 1.0
     assert r.contact_series_n.shape == (2, 12 * 50 * 4)
@@ -111,7 +116,7 @@ def test_disturbance_scenarios_report_whether_the_working_phase_held():
     assert held.summary["standing_at_disturbance_fraction"] >= 0.75
     slumped = run_rollouts("damping", "ball", 8, seed=0, env_cfg=SMALL, show_progress=False, working="damping")
     assert slumped.summary["standing_at_disturbance_fraction"] == 0.0
-    drop = run_rollouts("damping", "drop", 2, seed=0, env_cfg=EnvCfg(num_envs=2), show_progress=False)
+    drop = run_rollouts("damping", "drop", 2, seed=0, env_cfg=EnvCfg(SimCfg(num_envs=2)), show_progress=False)
     assert "standing_at_disturbance_fraction" not in drop.summary  # no disturbance, nothing to hold until
 
 

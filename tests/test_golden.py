@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from gyf.evaluation.runner import run_rollouts
+from gyf.sim.batch_sim import SimCfg
 from gyf.tasks.fall_env import EnvCfg
 
 GOLDEN = Path(__file__).parent / "golden"
@@ -20,7 +21,7 @@ CASES = [(c, sc) for sc in ("stage", "ball", "drop") for c in ("gyf", "damping",
 
 
 def _summary(controller: str, scenario: str) -> dict:
-    r = run_rollouts(controller, scenario, ROLLOUTS, SEED, EnvCfg(num_envs=ROLLOUTS), show_progress=False)
+    r = run_rollouts(controller, scenario, ROLLOUTS, SEED, EnvCfg(SimCfg(num_envs=ROLLOUTS)), show_progress=False)
     return {k: v for k, v in r.summary.items() if k != "wall_s"}
 
 

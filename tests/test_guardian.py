@@ -13,6 +13,7 @@ from gyf.controllers.planner_rules import INITIAL_HEIGHT_M, SETTLE_STEPS, Skill
 from gyf.controllers.registry import CONTROLLERS, make_controller
 from gyf.evaluation.runner import run_rollouts
 from gyf.policy_store import shipped_policy_path
+from gyf.sim.batch_sim import SimCfg
 from gyf.tasks.fall_env import EnvCfg
 from gyf.tasks.modes import NOMINAL, Mode
 from gyf.tasks.observations import FOOT_CONTACT, GRAVITY, OBS_DIM, OBS_HISTORY_DIM
@@ -167,7 +168,13 @@ def test_gyf_hold_runs_a_ball_rollout_without_a_working_stand_in(untrained_plann
     assert not needs_stand_in("hold", "start")
     # Were a stand-in built, the unknown working name would raise.
     r = run_rollouts(
-        "gyf-hold", "ball", 2, seed=0, env_cfg=EnvCfg(num_envs=2, nthread=1), show_progress=False, working="none"
+        "gyf-hold",
+        "ball",
+        2,
+        seed=0,
+        env_cfg=EnvCfg(SimCfg(num_envs=2, nthread=1)),
+        show_progress=False,
+        working="none",
     )
     assert r.summary["controller"] == "gyf-hold" and "working_policy" not in r.summary
     assert r.summary["unstable_resets"] == 0

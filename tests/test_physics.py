@@ -120,7 +120,7 @@ def test_restitution_randomization_sets_the_bounce():
     MuJoCo's discrete soft contact adds about 0.15 of rebound at the 5 ms step:
     measured e = 0.15 / 0.42 / 0.65 for drawn 0 / 0.3 / 0.6 (docs/simulation.md).
     """
-    sim = BatchSim(SimCfg(num_envs=3, scene=SceneCfg(ball=True)))
+    sim = BatchSim(SimCfg(num_envs=3), SceneCfg(ball=True))
     for i, e in enumerate([0.0, 0.3, 0.6]):
         apply_randomization(sim, np.array([i]), RandomizationCfg(restitution=(e, e)), np.random.default_rng(0))
     start(sim, 2.0, REGULAR)  # robot high above, out of the way
@@ -165,7 +165,7 @@ def test_ground_contact_sensor_carries_the_weight_of_a_robot_on_its_back():
 
 
 def test_the_ball_blow_is_a_contact_but_not_a_ground_contact():
-    sim = BatchSim(SimCfg(num_envs=1, scene=SceneCfg(ball=True)))
+    sim = BatchSim(SimCfg(num_envs=1), SceneCfg(ball=True))
     start(sim, REGULAR.height_m + 0.01, REGULAR)
     hold(sim, REGULAR.q, 25)  # settle on the feet
     trunk = sim.qpos[0, :3].copy()
@@ -185,7 +185,7 @@ def test_sparse_and_dense_jacobians_step_the_same_physics():
     """Training's sparse layout solves the same equations as evaluation's dense one."""
     states = []
     for jacobian in ("dense", "sparse"):
-        sim = BatchSim(SimCfg(num_envs=3, scene=SceneCfg(ball=True), jacobian=jacobian))
+        sim = BatchSim(SimCfg(num_envs=3, jacobian=jacobian), SceneCfg(ball=True))
         qvel = np.zeros((3, sim.model.nv))
         qvel[:, 3] = (-3.0, 0.0, 3.0)
         qvel[:, 2] = -1.0

@@ -27,6 +27,7 @@ from gyf.controllers.planner_rules import (
     update_cmd,
 )
 from gyf.errors import UserError
+from gyf.sim.batch_sim import SimCfg
 from gyf.sim.command import PDCommand
 from gyf.sim.randomization import RandomizationCfg
 from gyf.tasks.fall_env import EnvCfg, FallEnv
@@ -41,8 +42,7 @@ from gyf_cli import run_gyf
 # regular pose held by PD is knocked over by the ball, so the rollouts fall.
 TINY = PlannerDataCfg(
     rollouts=6,
-    num_envs=4,
-    nthread=1,
+    env=EnvCfg(SimCfg(num_envs=4, nthread=1)),
     working="hold-regular",
     recovery="hold-reversed",
     working_s=0.2,
@@ -166,7 +166,7 @@ def test_reversed_is_judged_from_gravity_feet_and_body_rate():
 
 
 def test_batched_com_height_is_the_kinematic_com_and_leaves_the_dynamics_alone():
-    cfg = EnvCfg(num_envs=3, nthread=1, randomization=RandomizationCfg(enabled=False))
+    cfg = EnvCfg(SimCfg(num_envs=3, nthread=1), randomization=RandomizationCfg(enabled=False))
     probed, plain = (FallEnv(get_scenario("drop"), cfg, seed=5) for _ in range(2))
     probed.reset()
     plain.reset()
@@ -301,7 +301,7 @@ def test_held_out_split_is_by_whole_rollouts():
 # --- gyf train planner ----------------------------------------------------------------
 
 TINY_FLAGS = [
-    "--collect.rollouts", "4", "--collect.num-envs", "4", "--collect.nthread", "1", "--collect.working", "hold-regular",
+    "--collect.rollouts", "4", "--collect.env.sim.num-envs", "4", "--collect.env.sim.nthread", "1", "--collect.working", "hold-regular",
     "--collect.recovery", "hold-reversed", "--collect.working-s", "0.2", "--collect.horizon-s", "0.6", "--epochs", "2",
 ]  # fmt: skip
 

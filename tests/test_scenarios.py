@@ -4,6 +4,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from gyf.sim.batch_sim import SimCfg
 from gyf.sim.command import PDCommand
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.kinematics import Kinematics
@@ -44,7 +45,7 @@ def test_drop_orientations_cover_the_sphere():
 
 def run_working_phase(name, k, seed):
     """Step a scenario's env through its working phase with PD holding the start pose."""
-    env = FallEnv(get_scenario(name), EnvCfg(num_envs=k), seed=seed)
+    env = FallEnv(get_scenario(name), EnvCfg(SimCfg(num_envs=k)), seed=seed)
     env.reset()
     hold = PDCommand(env.initial_q_target.copy(), np.ones(k))
     for _ in range(env.disturbance_step - 1):
@@ -98,7 +99,7 @@ def test_stage_starts_moving_towards_the_drop_and_hands_over_at_once():
     assert (st.qvel[:, 0] >= 0.5).all() and (st.qvel[:, 0] <= 1.5).all()  # the 0.5-1.5 m/s push, +x
     assert st.qvel[:, 0].min() < 0.6 and st.qvel[:, 0].max() > 1.4
     np.testing.assert_array_equal(st.qvel[:, 1:], 0.0)  # the whole robot translates, nothing spins
-    env = FallEnv(sc, EnvCfg(num_envs=4), seed=3)
+    env = FallEnv(sc, EnvCfg(SimCfg(num_envs=4)), seed=3)
     env.reset()
     assert env.active.all() and env.disturbance_step == 0
 
@@ -180,7 +181,7 @@ def test_drop_code_starts_near_upright_nose_up_with_the_code_joint_spread():
 
 def test_train_code_strikes_only_the_crouched_half_with_the_code_launch():
     sc = get_scenario("train_code")
-    env = FallEnv(sc, EnvCfg(num_envs=64), seed=2)
+    env = FallEnv(sc, EnvCfg(SimCfg(num_envs=64)), seed=2)
     env.reset()
     # Crouched: level, 0.268 m up or lifted until the feet clear the floor; the falls start near upright.
     crouched = (env.sim.qpos[:, 2] < 0.36) & (np.abs(projected_gravity(env.sim.qpos[:, 3:7])[:, 2]) > 0.99)

@@ -7,6 +7,7 @@ import torch
 from gyf.controllers.policy import load_actor
 from gyf.evaluation.runner import run_rollouts
 from gyf.policy_store import shipped_policy_path
+from gyf.sim.batch_sim import SimCfg
 from gyf.tasks.fall_env import EnvCfg
 
 # name -> (training scenario recorded in the policy, a scenario to smoke-test it on)
@@ -30,7 +31,7 @@ def test_shipped_policy_loads_with_its_record(name):
 
 @pytest.mark.parametrize("name", sorted(SHIPPED))
 def test_shipped_policy_smoke_rollout(name):
-    r = run_rollouts(name, SHIPPED[name][1], 4, seed=0, env_cfg=EnvCfg(num_envs=4), show_progress=False)
+    r = run_rollouts(name, SHIPPED[name][1], 4, seed=0, env_cfg=EnvCfg(SimCfg(num_envs=4)), show_progress=False)
     for key in ("peak_contact_force_n", "peak_base_jerk_m_s3", "peak_base_net_force_n"):
         assert np.isfinite(r.peaks[key]).all()
     assert r.summary["unstable_resets"] == 0
@@ -45,7 +46,7 @@ def test_gyf_keeps_the_working_policy_until_the_ball():
     from gyf.tasks.scenarios import get_scenario
 
     n = 8
-    env = FallEnv(get_scenario("ball"), EnvCfg(num_envs=n, nthread=1), seed=0)
+    env = FallEnv(get_scenario("ball"), EnvCfg(SimCfg(num_envs=n, nthread=1)), seed=0)
     g = make_controller("gyf", n)
     obs = env.reset()
     g.reset(np.arange(n))

@@ -14,10 +14,15 @@ from gyf.errors import PolicyLoadError
 from gyf.policy_store import shipped_policy_path
 from gyf.robot import go1_constants as c
 from gyf.runtime.export import export_onnx
+from gyf.sim.batch_sim import SimCfg
+from gyf.sim.randomization import RandomizationCfg
 from gyf.tasks.actions import ACTION_DEFAULT_RAD, ACTION_SCALE_RAD, action_to_joint_targets
+from gyf.tasks.fall_env import EnvCfg
 from gyf.tasks.kinematics import Kinematics
 from gyf.tasks.modes import REGULAR, REVERSED, STANDING
+from gyf.tasks.observations import NoiseCfg
 from gyf.tasks.recovery import RecoveryTask, RecoveryTaskCfg
+from gyf.tasks.rl_task import training_env
 from gyf.tasks.scenarios import get_scenario
 from gyf.tasks.standing import StandingTask, StandingTaskCfg
 from gyf.tasks.starts import sample_near_standing
@@ -26,7 +31,7 @@ from gyf.training.config import TRAIN_CFGS, TrainCfg
 from gyf.training.trainer import build, init_weights, train
 from gyf_cli import run_gyf
 
-TINY = TrainCfg(task=TransitionTaskCfg(num_envs=8, episode_s=0.2), num_steps_per_env=6, max_iterations=2)
+TINY = TrainCfg(task=TransitionTaskCfg(env=training_env(8), episode_s=0.2), num_steps_per_env=6, max_iterations=2)
 
 
 @pytest.fixture(scope="module")
@@ -73,7 +78,7 @@ def test_zero_action_holds_the_regular_pose_and_large_ones_reach_the_limits():
 
 
 def test_target_mode_follows_which_way_up_the_trunk_is():
-    task = TransitionTask(TransitionTaskCfg(num_envs=2), seed=0)
+    task = TransitionTask(TransitionTaskCfg(env=training_env(2)), seed=0)
     task.reset()
     task.env.sim.qpos[0, 3:7] = REGULAR.quat_wxyz
     task.env.sim.qpos[1, 3:7] = REVERSED.quat_wxyz
@@ -135,7 +140,7 @@ def test_eval_with_a_trained_checkpoint(trained, tmp_path):
         "drop",
         "--rollouts",
         "2",
-        "--envs",
+        "--env.sim.num-envs",
         "2",
         "--out",
         str(tmp_path),
@@ -156,7 +161,7 @@ def test_sigterm_saves_a_checkpoint_and_exits_cleanly(tmp_path):
             "gyf.cli",
             "train",
             "transition",
-            "--task.num-envs",
+            "--task.env.sim.num-envs",
             "8",
             "--task.episode-s",
             "0.2",
@@ -187,7 +192,7 @@ def test_sigterm_saves_a_checkpoint_and_exits_cleanly(tmp_path):
 def test_init_from_copies_the_weights_restarts_the_count_and_resets_the_std(trained, tmp_path):
     _, report = trained
     cfg = TRAIN_CFGS["recovery"](
-        task=RecoveryTaskCfg(num_envs=8, episode_s=0.2),
+        task=RecoveryTaskCfg(env=training_env(8), episode_s=0.2),
         num_steps_per_env=6,
         max_iterations=1,
         log_dir=tmp_path,
@@ -210,7 +215,7 @@ def test_init_from_copies_the_weights_restarts_the_count_and_resets_the_std(trai
     [(StandingTaskCfg, StandingTask, STANDING), (RecoveryTaskCfg, RecoveryTask, REGULAR)],
 )
 def test_standing_and_recovery_tasks_pull_towards_their_mode(task_cfg, task_cls, target):
-    task = task_cls(task_cfg(num_envs=2, nthread=1), seed=0)
+    task = task_cls(task_cfg(env=EnvCfg(SimCfg(num_envs=2, nthread=1))), seed=0)
     obs, priv = task.reset()
     assert obs.shape == (2, 138) and priv.shape == (2, 16)
     np.testing.assert_allclose(task._nominal_q[task.target_index()], np.tile(target.q, (2, 1)))
@@ -221,7 +226,12 @@ def test_standing_and_recovery_tasks_pull_towards_their_mode(task_cfg, task_cls,
 
 def test_standing_task_rewards_standing_over_lying():
     """Placed in the standing pose the robot earns more than in the regular pose (same step)."""
-    task = StandingTask(StandingTaskCfg(num_envs=2, nthread=1, noise=False, randomize=False), seed=0)
+    task = StandingTask(
+        StandingTaskCfg(
+            env=EnvCfg(SimCfg(num_envs=2, nthread=1), NoiseCfg(enabled=False), RandomizationCfg(enabled=False))
+        ),
+        seed=0,
+    )
     task.reset()
     kin = Kinematics(get_scenario("standup").scene)
     st_up = get_scenario("standup").sample(kin, np.random.default_rng(0), 1)
@@ -253,7 +263,7 @@ def test_init_from_a_policy_file_is_rejected():
 
 
 def test_a_fallen_standing_episode_ends_without_bootstrapping():
-    task = StandingTask(StandingTaskCfg(num_envs=2, nthread=1), seed=0)
+    task = StandingTask(StandingTaskCfg(env=EnvCfg(SimCfg(num_envs=2, nthread=1))), seed=0)
     task.reset()
     task.episode_step[:] = 0
     task.env.sim.qpos[1, 2] = 0.10  # env 1: trunk on the floor
@@ -263,7 +273,7 @@ def test_a_fallen_standing_episode_ends_without_bootstrapping():
 
 
 def test_standing_episode_fails_once_it_tips_back_after_being_upright():
-    task = StandingTask(StandingTaskCfg(num_envs=2, nthread=1), seed=0)
+    task = StandingTask(StandingTaskCfg(env=EnvCfg(SimCfg(num_envs=2, nthread=1))), seed=0)
     task.reset()
     task.episode_step[:] = 0
     task._was_upright[:] = [True, False]  # env 0 stood earlier in this episode
@@ -274,16 +284,20 @@ def test_standing_episode_fails_once_it_tips_back_after_being_upright():
 
 
 def test_resume_keeps_the_checkpoints_contact_model(trained, tmp_path):
-    """A run saved before `task.impratio` existed stepped impratio 100 and continues at 100; a newer one keeps its own."""
+    """A run saved before the contact model was a field stepped impratio 100 and continues at 100; a newer one keeps its
+    own; a flat task config of before the config tree moves into env."""
     from gyf.cli.train import train_default
 
     _, report = trained
     state = torch.load(report.checkpoint, weights_only=False)
-    assert state["train_cfg"]["task"]["impratio"] == TINY.task.impratio == 10.0
+    assert state["train_cfg"]["task"]["env"]["sim"]["impratio"] == TINY.task.env.sim.impratio == 10.0
     _, cfg, _ = train_default("transition", ["--resume", str(report.checkpoint)])
-    assert cfg.task.impratio == 10.0
-    del state["train_cfg"]["task"]["impratio"]
+    assert cfg.task.env.sim.impratio == 10.0
+    env = state["train_cfg"]["task"].pop("env")  # the old flat layout, without the contact model
+    state["train_cfg"]["task"].update(num_envs=8, nthread=1, noise=False, randomize=True)
+    assert env["sim"]["num_envs"] == 8
     old = tmp_path / "old.pt"
     torch.save(state, old)
     _, cfg, rest = train_default("transition", ["--resume", str(old), "--max-iterations", "5"])
-    assert cfg.task.impratio == 100.0 and cfg.resume == old and rest == ["--max-iterations", "5"]
+    assert cfg.task.env.sim.impratio == 100.0 and cfg.resume == old and rest == ["--max-iterations", "5"]
+    assert cfg.task.env.sim.nthread == 1 and not cfg.task.env.noise.enabled and cfg.task.env.randomization.enabled

@@ -2,23 +2,9 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 from gyf.errors import UserError
-
-
-def check_impratio(impratio: float, flag: str) -> None:
-    if not (math.isfinite(impratio) and impratio > 0):
-        raise UserError(f"{flag} must be a positive number, got {impratio}")
-
-
-def check_delay(delay_s: float) -> None:
-    from gyf.robot.go1_model import PHYSICS_DT_S
-
-    steps = delay_s / PHYSICS_DT_S
-    if delay_s < 0 or abs(steps - round(steps)) > 1e-9:
-        raise UserError(f"action delay must be a non-negative multiple of the 5 ms physics step, got {delay_s} s")
 
 
 def check_names(controller: str, scenario: str) -> None:

@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated
 
 import tyro
 
-from gyf.cli.checks import check_checkpoint, check_delay, check_impratio, check_names, check_writable_dir
+from gyf.cli.checks import check_checkpoint, check_names, check_writable_dir
 from gyf.errors import UserError
+from gyf.sim.batch_sim import SimCfg
+from gyf.tasks.fall_env import EnvCfg
 
 
 @dataclass(frozen=True)
@@ -27,18 +29,12 @@ class EvalCmd:
     rollouts: int = 100
     seed: int = 0
     out: Path = Path("runs/eval")
-    envs: int = 250
-    """Environments stepped together (memory and speed; results depend on it only through the seed stream)."""
-    randomize: bool = True
-    """Domain randomization (friction, restitution, Kp/Kd, trunk mass and CoM)."""
-    noise: bool = True
-    """Observation noise."""
-    action_delay_s: float = 0.02
-    impratio: float = 100.0
-    """Contact model's frictional/normal impedance ratio (the report's 100; training uses 10)."""
+    env: EnvCfg = field(default_factory=lambda: EnvCfg(sim=SimCfg(num_envs=250)))
+    """The environments: --env.sim.num-envs stepped together (results depend on it only through the seed
+    stream), --env.sim.impratio (the report's 100; training's 10), --env.sim.action-delay-s,
+    --env.noise.* and --env.randomization.* (their ranges, or --env.noise.no-enabled)."""
     policy: Annotated[tuple[str, ...], tyro.conf.UseAppendAction] = ()
     """NAME=FILE replaces a shipped policy wherever the controller loads it, e.g. transition=runs/train/transition/model_latest.pt inside gyf; repeat the flag for several."""
-    threads: int = 2
 
 
 @dataclass(frozen=True)
@@ -91,21 +87,6 @@ class ModelCmd:
     ball: bool = False
 
 
-def _env_cfg(cmd: EvalCmd):
-    from gyf.sim.randomization import RandomizationCfg
-    from gyf.tasks.fall_env import EnvCfg
-    from gyf.tasks.observations import NoiseCfg
-
-    return EnvCfg(
-        num_envs=cmd.envs,
-        action_delay_s=cmd.action_delay_s,
-        nthread=cmd.threads,
-        noise=NoiseCfg(enabled=cmd.noise),
-        randomization=RandomizationCfg(enabled=cmd.randomize),
-        impratio=cmd.impratio,
-    )
-
-
 def _policy_overrides(entries: tuple[str, ...], controller: str, working: str) -> dict[str, Path]:
     """``--policy NAME=FILE`` entries as {name: file}; each name must be a policy the controller
     (or the working policy that stands in before the handover) loads."""
@@ -135,19 +116,16 @@ def run_eval(cmd: EvalCmd) -> None:
     check_names(cmd.controller, cmd.scenario)
     check_names(cmd.working, cmd.scenario)
     check_checkpoint(cmd.controller, cmd.checkpoint)
-    check_delay(cmd.action_delay_s)
-    check_impratio(cmd.impratio, "--impratio")
     policies = _policy_overrides(cmd.policy, cmd.controller, cmd.working)
-    for name in ("rollouts", "envs", "threads"):
-        if getattr(cmd, name) <= 0:
-            raise UserError(f"--{name} must be positive, got {getattr(cmd, name)}")
+    if cmd.rollouts <= 0:
+        raise UserError(f"--rollouts must be positive, got {cmd.rollouts}")
     check_writable_dir(cmd.out)
     result = run_rollouts(
         cmd.controller,
         cmd.scenario,
         cmd.rollouts,
         cmd.seed,
-        _env_cfg(cmd),
+        cmd.env,
         checkpoint=cmd.checkpoint,
         working=cmd.working,
         policies=policies,

@@ -12,12 +12,13 @@ import io
 import json
 import re
 import tomllib
+import typing
 from pathlib import Path
 from typing import Any
 
 import tyro
 
-from gyf.errors import UserError
+from gyf.errors import ConfigError, UserError
 
 
 def load_config(cls: type, path: Path, base: Any = None) -> Any:
@@ -77,7 +78,35 @@ def tyro_error_line(text: str) -> str:
     return "invalid arguments"
 
 
+def flag_for(cls: type, owner: type, field: str) -> str:
+    """The flag that sets ``owner.field`` inside config ``cls`` (``--env.sim.action-delay-s``)."""
+
+    def walk(t: type, path: tuple[str, ...]) -> tuple[str, ...] | None:
+        if t is owner:
+            return (*path, field)
+        if not dataclasses.is_dataclass(t):
+            return None
+        hints = typing.get_type_hints(t)
+        for f in dataclasses.fields(t):
+            found = walk(hints.get(f.name), (*path, f.name))
+            if found:
+                return found
+        return None
+
+    path = walk(cls, ()) or (field,)
+    return "--" + ".".join(path).replace("_", "-")
+
+
 def parse(name: str, cls: type, argv: list[str], default: Any = None) -> Any:
+    """``cls`` from its defaults (or ``default``), ``--config FILE`` and the flags in ``argv``; a
+    config that refuses a value (``ConfigError``) is one line naming the flag."""
+    try:
+        return _parse(name, cls, argv, default)
+    except ConfigError as e:
+        raise UserError(f"{flag_for(cls, e.owner, e.field)} {e.message}") from None
+
+
+def _parse(name: str, cls: type, argv: list[str], default: Any = None) -> Any:
     default = cls() if default is None else default
     if "--config" in argv:
         i = argv.index("--config")

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-from gyf.cli.checks import check_checkpoint, check_delay, check_impratio, check_names, check_writable_dir, learned
+from gyf.cli.checks import check_checkpoint, check_names, check_writable_dir, learned
 from gyf.cli.parsing import apply_config
 from gyf.errors import UserError
 
@@ -48,12 +48,10 @@ def run_train(cfg) -> None:
     from gyf.training.checkpoints import check_init_checkpoint
     from gyf.training.trainer import train
 
-    if cfg.task.num_envs <= 0 or cfg.max_iterations <= 0 or cfg.num_steps_per_env <= 0:
-        raise UserError("--task.num-envs, --max-iterations and --num-steps-per-env must be positive")
+    if cfg.max_iterations <= 0 or cfg.num_steps_per_env <= 0:
+        raise UserError("--max-iterations and --num-steps-per-env must be positive")
     if cfg.task.scenario not in SCENARIOS:
         raise UserError(f"unknown scenario {cfg.task.scenario!r} (choose from {', '.join(SCENARIOS)})")
-    check_delay(cfg.task.action_delay_s)
-    check_impratio(cfg.task.impratio, "--task.impratio")
     if cfg.resume is not None and not Path(cfg.resume).is_file():
         raise UserError(f"checkpoint {str(cfg.resume)!r} not found")
     if cfg.init_from is not None:
@@ -92,7 +90,6 @@ def run_train_planner(cfg, command: str) -> None:
         ):
             check_names(controller, "planner")
             check_checkpoint(controller, checkpoint)
-        check_delay(c.action_delay_s)
     check_writable_dir(Path(cfg.log_dir))
     report = train_planner(cfg, command)
     held = report.metrics["held_out"]

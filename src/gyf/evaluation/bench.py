@@ -18,7 +18,7 @@ import numpy as np
 from mujoco import batch as mjbatch
 
 from gyf.evaluation.runner import run_rollouts
-from gyf.sim.batch_sim import CONTROL_DT_S, SUBSTEPS
+from gyf.sim.batch_sim import CONTROL_DT_S, SUBSTEPS, SimCfg
 from gyf.tasks.fall_env import EnvCfg
 from gyf.tasks.kinematics import Kinematics
 from gyf.tasks.modes import REGULAR
@@ -85,7 +85,12 @@ def raw_throughput(num_envs: int, steps: int, seed: int, nthread: int) -> float:
 
 def env_throughput(num_envs: int, seed: int, nthread: int) -> float:
     res = run_rollouts(
-        "hold-regular", "drop", num_envs, seed, EnvCfg(num_envs=num_envs, nthread=nthread), show_progress=False
+        "hold-regular",
+        "drop",
+        num_envs,
+        seed,
+        EnvCfg(sim=SimCfg(num_envs=num_envs, nthread=nthread)),
+        show_progress=False,
     )
     steps = res.contact_series_n.shape[1]
     return num_envs * steps / res.wall_s

@@ -103,8 +103,8 @@ def run_rollouts(
         raise ValueError(f"rollouts must be positive, got {rollouts}")
     sc = scenario if isinstance(scenario, Scenario) else get_scenario(scenario)
     scenario = sc.name
-    batch = min(env_cfg.num_envs, rollouts)
-    cfg = dataclasses.replace(env_cfg, num_envs=batch)
+    batch = min(env_cfg.sim.num_envs, rollouts)
+    cfg = dataclasses.replace(env_cfg, sim=dataclasses.replace(env_cfg.sim, num_envs=batch))
     env = FallEnv(sc, cfg, seed)
     ctrl = make_controller(controller, batch, checkpoint, policies)
     stand_in = needs_stand_in(controller, sc.handover)

@@ -32,7 +32,7 @@ def render_rollout(
 
     ``strip``: also write 8 evenly spaced frames side by side as a PNG (for docs).
     """
-    cfg = dataclasses.replace(env_cfg, num_envs=1, nthread=1)
+    cfg = dataclasses.replace(env_cfg, sim=dataclasses.replace(env_cfg.sim, num_envs=1, nthread=1))
     env = FallEnv(get_scenario(scenario), cfg, seed)
     ctrl = make_controller(controller, 1, checkpoint)
     if needs_stand_in(controller, env.scenario.handover):

@@ -32,7 +32,7 @@ from gyf.policy_store import shipped_policy_path
 from gyf.robot import go1_constants as c
 from gyf.runtime.export import JointTargetPolicy
 from gyf.runtime.manifest import SKILLS, sha256_file, write_manifest
-from gyf.sim.batch_sim import CONTROL_DT_S
+from gyf.sim.batch_sim import ACTION_DELAY_S, CONTROL_DT_S, SimCfg
 from gyf.tasks import observations as ob
 from gyf.tasks.actions import ACTION_DEFAULT_RAD, ACTION_SCALE_RAD, Q_AVG_RAD
 from gyf.tasks.fall_env import EnvCfg, FallEnv
@@ -94,7 +94,9 @@ def record_guardian(
         return planner(x)
 
     g.planner = spy
-    env = FallEnv(_scenario(scenario), EnvCfg(num_envs=num_envs, nthread=1, noise=ob.NoiseCfg(enabled=noise)), seed)
+    env = FallEnv(
+        _scenario(scenario), EnvCfg(sim=SimCfg(num_envs=num_envs, nthread=1), noise=ob.NoiseCfg(enabled=noise)), seed
+    )
     obs = env.reset()
     rec: dict[str, list] = {k: [] for k in ("obs_history", "choice", "cmd", "height_m", "q_target", "kp_scale")}
     for _ in range(steps):
@@ -164,7 +166,7 @@ def manifest_data(guardian: str, controllers: list[dict], planner_file: str, pla
         "gyf_version": gyf.__version__,
         "guardian": guardian,
         "control_dt_s": CONTROL_DT_S,
-        "action_delay_s": 0.02,  # [PAPER] what the policies were trained and evaluated under
+        "action_delay_s": ACTION_DELAY_S,  # [PAPER] what the policies were trained and evaluated under
         "joint_names": list(c.JOINT_NAMES),
         "pd": {"kp": c.KP_DEFAULT, "kd": c.KD_DEFAULT, "damping_kp": 0.0, "damping_kd": c.KD_DEFAULT},
         "observation": {

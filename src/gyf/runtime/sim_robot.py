@@ -35,7 +35,7 @@ from gyf.robot.go1_model import PHYSICS_DT_S, SENSED_BODIES
 from gyf.runtime.policy_runtime import RobotState
 from gyf.runtime.protocol import SeqFilter, decode_cmd, encode_state
 from gyf.sim.arrays import vec_norm
-from gyf.sim.batch_sim import CONTROL_DT_S, SUBSTEPS, BatchSim, SimCfg
+from gyf.sim.batch_sim import ACTION_DELAY_S, CONTROL_DT_S, SUBSTEPS, BatchSim, SimCfg
 from gyf.sim.physics import kinematic_acc
 from gyf.sim.randomization import RandomizationCfg, apply_randomization
 from gyf.tasks.fall_env import BALL_TIMEOUT_S
@@ -45,7 +45,6 @@ from gyf.tasks.safety import METRIC_KEYS, SafetyPeaks
 from gyf.tasks.scenarios import get_scenario
 from gyf.tasks.starts import ball_launch, horizontal_dirs
 
-ACTION_DELAY_S = 0.02  # [PAPER] the evaluation's action delay
 _IDS = np.zeros(1, dtype=np.int64)
 
 
@@ -90,7 +89,7 @@ class SimGo1:
     def __init__(self, cfg: SimRobotCfg):
         self.cfg = cfg
         self.sc = get_scenario(cfg.scenario)
-        self.sim = BatchSim(SimCfg(num_envs=1, action_delay_s=0.0, nthread=1, scene=self.sc.scene))
+        self.sim = BatchSim(SimCfg(num_envs=1, action_delay_s=0.0, nthread=1), self.sc.scene)
         self.kin = Kinematics(self.sc.scene)
         self.rng = np.random.default_rng(cfg.seed)
         self.noise = NoiseCfg(enabled=cfg.noise)

@@ -15,17 +15,19 @@ step (``kp_scale = 0`` is the Damping mode).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Literal
 
 import mujoco
 import numpy as np
 from mujoco import batch as mjbatch
 
+from gyf.errors import ConfigError
 from gyf.robot import go1_constants as c
 from gyf.robot.go1_model import BALL_PARK_POS, IMPRATIO, PHYSICS_DT_S, SENSED_BODIES, SceneCfg, build_model
 
 CONTROL_DT_S = 0.02  # [PAPER] 50 Hz controllers
+ACTION_DELAY_S = 0.02  # [PAPER] 20 ms motor delay
 SUBSTEPS = round(CONTROL_DT_S / PHYSICS_DT_S)
 # A simulation whose speed passes this has blown up even without a MuJoCo warning.
 DIVERGED_QVEL = 1.0e3
@@ -39,12 +41,11 @@ JACOBIANS = {
 
 @dataclass(frozen=True)
 class SimCfg:
-    """Batched simulation settings."""
+    """Batched simulation settings; the scene (stage, ball) comes with the scenario. Checked when built."""
 
     num_envs: int = 64
-    action_delay_s: float = 0.02  # [PAPER] 20 ms motor delay
+    action_delay_s: float = ACTION_DELAY_S
     nthread: int = 2  # both cores of the reference machine
-    scene: SceneCfg = field(default_factory=SceneCfg)
     jacobian: Jacobian = "auto"
     """Constraint Jacobian layout: "auto" (MuJoCo's choice, dense at this nv), "dense" or "sparse".
 
@@ -53,7 +54,24 @@ class SimCfg:
     Evaluation keeps "auto", so the published report stays bit-reproducible."""
     impratio: float = IMPRATIO
     """Frictional/normal impedance ratio of the contact model. Evaluation keeps the model's 100;
-    training defaults to 10, whose solver converges in fewer iterations (see TaskCfg.impratio)."""
+    training defaults to 10, whose solver converges in fewer iterations (``tasks/rl_task.py``)."""
+
+    def __post_init__(self):
+        if self.num_envs <= 0:
+            raise ConfigError(SimCfg, "num_envs", f"must be positive, got {self.num_envs}")
+        if self.nthread <= 0:
+            raise ConfigError(SimCfg, "nthread", f"must be positive, got {self.nthread}")
+        steps = self.action_delay_s / PHYSICS_DT_S
+        if not math.isfinite(steps) or self.action_delay_s < 0 or abs(steps - round(steps)) > 1e-9:
+            raise ConfigError(
+                SimCfg,
+                "action_delay_s",
+                f"must be a non-negative multiple of the {PHYSICS_DT_S} s physics step, got {self.action_delay_s}",
+            )
+        if self.jacobian not in JACOBIANS:
+            raise ConfigError(SimCfg, "jacobian", f"must be one of {', '.join(JACOBIANS)}, got {self.jacobian!r}")
+        if not (math.isfinite(self.impratio) and self.impratio > 0):
+            raise ConfigError(SimCfg, "impratio", f"must be a positive number, got {self.impratio}")
 
 
 @dataclass
@@ -80,21 +98,11 @@ class StepRecord:
 class BatchSim:
     """The Go1 scene replicated ``num_envs`` times."""
 
-    def __init__(self, cfg: SimCfg):
-        if cfg.num_envs <= 0:
-            raise ValueError(f"num_envs must be positive, got {cfg.num_envs}")
+    def __init__(self, cfg: SimCfg, scene: SceneCfg = SceneCfg()):
         delay_substeps = cfg.action_delay_s / PHYSICS_DT_S
-        if cfg.action_delay_s < 0 or abs(delay_substeps - round(delay_substeps)) > 1e-9:
-            raise ValueError(
-                f"action_delay_s must be a non-negative multiple of {PHYSICS_DT_S} s, got {cfg.action_delay_s}"
-            )
-        if cfg.jacobian not in JACOBIANS:
-            raise ValueError(f"jacobian must be one of {', '.join(JACOBIANS)}, got {cfg.jacobian!r}")
-        if not (math.isfinite(cfg.impratio) and cfg.impratio > 0):
-            raise ValueError(f"impratio must be a positive number, got {cfg.impratio}")
         self.cfg = cfg
         self.n = cfg.num_envs
-        self.model = build_model(cfg.scene)
+        self.model = build_model(scene)
         self.model.opt.jacobian = JACOBIANS[cfg.jacobian]
         self.model.opt.impratio = cfg.impratio
         self.batch = mjbatch.Batch(self.model, cfg.num_envs, nthread=cfg.nthread)
@@ -133,7 +141,7 @@ class BatchSim:
         self.ground_geom_ids = np.array(
             [m.geom(g).id for g in ("floor", "stage") if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g) >= 0]
         )
-        self.has_ball = cfg.scene.ball
+        self.has_ball = scene.ball
         if self.has_ball:
             jnt = m.joint("ball_free")
             self.ball_qpos_adr = int(jnt.qposadr[0])

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gyf.errors import ConfigError
 from gyf.robot import go1_constants as c
 from gyf.sim.batch_sim import BatchSim
 
@@ -25,6 +26,23 @@ class RandomizationCfg:
     kd_scale: tuple[float, float] = (0.9, 1.1)
     trunk_mass_delta_kg: tuple[float, float] = (-1.0, 1.0)
     trunk_com_shift_m: float = 0.03  # each axis uniform in +-this
+
+    def __post_init__(self):
+        for name in ("friction", "restitution", "kp_scale", "kd_scale", "trunk_mass_delta_kg"):
+            lo, hi = getattr(self, name)
+            if not lo <= hi:
+                raise ConfigError(
+                    RandomizationCfg, name, f"must be a range (low, high) with low <= high, got {(lo, hi)}"
+                )
+        for name, (lo, hi) in (("friction", self.friction), ("kp_scale", self.kp_scale), ("kd_scale", self.kd_scale)):
+            if lo <= 0:
+                raise ConfigError(RandomizationCfg, name, f"must be positive, got {(lo, hi)}")
+        if not (0.0 <= self.restitution[0] and self.restitution[1] <= 1.0):
+            raise ConfigError(RandomizationCfg, "restitution", f"must lie in [0, 1], got {self.restitution}")
+        if self.trunk_com_shift_m < 0:
+            raise ConfigError(
+                RandomizationCfg, "trunk_com_shift_m", f"must be non-negative, got {self.trunk_com_shift_m}"
+            )
 
 
 # MuJoCo's default contact (time constant 0.02 s, damping ratio 1) as stiffness and

@@ -10,9 +10,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gyf.robot.go1_model import IMPRATIO
 from gyf.sim.arrays import vec_norm
-from gyf.sim.batch_sim import CONTROL_DT_S, BatchSim, Jacobian, SimCfg, StepRecord
+from gyf.sim.batch_sim import CONTROL_DT_S, BatchSim, SimCfg, StepRecord
 from gyf.sim.command import PDCommand
 from gyf.sim.randomization import RandomizationCfg, apply_randomization
 from gyf.tasks.kinematics import Kinematics
@@ -35,13 +34,14 @@ BALL_TIMEOUT_S = 1.0
 
 @dataclass(frozen=True)
 class EnvCfg:
-    num_envs: int = 256
-    action_delay_s: float = 0.02
-    nthread: int = 2
+    """The falling environment: the batched simulation, observation noise and domain randomization.
+
+    Evaluation, training tasks and planner data all embed this one tree (``--env.sim.impratio``,
+    ``--task.env.noise.ang-vel-rad-s``)."""
+
+    sim: SimCfg = field(default_factory=lambda: SimCfg(num_envs=256))
     noise: NoiseCfg = field(default_factory=NoiseCfg)
     randomization: RandomizationCfg = field(default_factory=RandomizationCfg)
-    jacobian: Jacobian = "auto"  # see SimCfg.jacobian
-    impratio: float = IMPRATIO  # see SimCfg.impratio
 
 
 @dataclass
@@ -64,11 +64,9 @@ class FallEnv:
     def __init__(self, scenario: Scenario, cfg: EnvCfg, seed: int):
         self.scenario = scenario
         self.cfg = cfg
-        self.n = cfg.num_envs
+        self.n = cfg.sim.num_envs
         self.rng = np.random.default_rng(seed)
-        self.sim = BatchSim(
-            SimCfg(cfg.num_envs, cfg.action_delay_s, cfg.nthread, scenario.scene, cfg.jacobian, cfg.impratio)
-        )
+        self.sim = BatchSim(cfg.sim, scenario.scene)
         self.kin = Kinematics(scenario.scene)
         self.history = ObsHistory(self.n)
         self.step_count = np.zeros(self.n, dtype=np.int64)

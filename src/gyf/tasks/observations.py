@@ -6,6 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gyf.errors import ConfigError
+
 OBS_DIM = 46
 HISTORY = 3
 OBS_HISTORY_DIM = OBS_DIM * HISTORY  # 138
@@ -29,6 +31,12 @@ class NoiseCfg:
     joint_pos_rad: float = 0.01
     joint_vel_rad_s: float = 1.5
     gravity: float = 0.05
+
+    def __post_init__(self):
+        for name in ("ang_vel_rad_s", "joint_pos_rad", "joint_vel_rad_s", "gravity"):
+            v = getattr(self, name)
+            if not (v >= 0.0):
+                raise ConfigError(NoiseCfg, name, f"must be a non-negative half-width, got {v}")
 
 
 def quat_rotate_inverse(quat_wxyz: np.ndarray, v_w: np.ndarray) -> np.ndarray:

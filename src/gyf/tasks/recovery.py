@@ -11,8 +11,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from gyf.tasks.fall_env import EnvCfg
 from gyf.tasks.modes import REGULAR, Mode
-from gyf.tasks.rl_task import RLTask, TaskCfg
+from gyf.tasks.rl_task import RLTask, TaskCfg, training_env
 
 
 @dataclass(frozen=True)
@@ -35,7 +36,7 @@ class RecoveryRewardScales:
 
 @dataclass(frozen=True)
 class RecoveryTaskCfg(TaskCfg):
-    num_envs: int = 2048
+    env: EnvCfg = field(default_factory=lambda: training_env(2048))
     episode_s: float = 4.0
     scenario: str = "train_recovery"
     rewards: RecoveryRewardScales = field(default_factory=RecoveryRewardScales)

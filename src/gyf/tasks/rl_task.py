@@ -10,19 +10,18 @@ types: ``training/vec_env.py`` adapts it to rsl-rl.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
 from gyf.robot.go1_model import PHYSICS_DT_S
-from gyf.sim.batch_sim import CONTROL_DT_S, Jacobian
+from gyf.sim.batch_sim import CONTROL_DT_S, SimCfg
 from gyf.sim.command import PDCommand
 from gyf.sim.physics import ground_contact_force, kinematic_acc
-from gyf.sim.randomization import RandomizationCfg
 from gyf.tasks.actions import NUM_ACTIONS, ActionSpace, joint_target_map
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.modes import MODE_NAMES, Mode, NominalState
-from gyf.tasks.observations import OBS_HISTORY_DIM, NoiseCfg, projected_gravity
+from gyf.tasks.observations import OBS_HISTORY_DIM, projected_gravity
 from gyf.tasks.rewards import TERMS, RewardContext
 from gyf.tasks.safety import SafetyPeaks
 from gyf.tasks.scenarios import get_scenario
@@ -31,22 +30,25 @@ PRIVILEGED_DIM = 16
 LOGGED_MODES = (Mode.REGULAR, Mode.REVERSED, Mode.STANDING)
 
 
+# Training steps the evaluation's physics with the sparse constraint Jacobian (the same equations,
+# faster) and a contact impedance ratio of 10 (evaluation: 100): the solver converges in fewer
+# iterations, and policies trained with it score the same at 100 (docs/training.md, "Speed").
+TRAINING_JACOBIAN = "sparse"
+TRAINING_IMPRATIO = 10.0
+
+
+def training_env(num_envs: int = 4096) -> EnvCfg:
+    """The environment a task trains in by default: ``num_envs`` environments, training's contact model."""
+    return EnvCfg(sim=SimCfg(num_envs=num_envs, jacobian=TRAINING_JACOBIAN, impratio=TRAINING_IMPRATIO))
+
+
 @dataclass(frozen=True)
 class TaskCfg:
     """Fields every task has; a task's own config subclasses this with its defaults."""
 
-    num_envs: int = 4096
+    env: EnvCfg = field(default_factory=training_env)
     episode_s: float = 4.0
     scenario: str = "train"
-    action_delay_s: float = 0.02
-    nthread: int = 2
-    noise: bool = True
-    randomize: bool = True
-    jacobian: Jacobian = "sparse"
-    """Training's Jacobian layout (see SimCfg.jacobian): the same physics as evaluation's, faster."""
-    impratio: float = 10.0
-    """Training's contact impedance ratio (evaluation: 100). The solver converges in fewer
-    iterations; policies trained with it are evaluated, and shipped, at 100 (docs/training.md)."""
     action_space: ActionSpace = "half_range"
     """How actions become joint targets (tasks/actions.py); recorded in every policy file."""
 
@@ -76,17 +78,8 @@ class RLTask:
 
     def __init__(self, cfg: TaskCfg, scales, seed: int):
         self.cfg = cfg
-        env_cfg = EnvCfg(
-            num_envs=cfg.num_envs,
-            action_delay_s=cfg.action_delay_s,
-            nthread=cfg.nthread,
-            noise=NoiseCfg(enabled=cfg.noise),
-            randomization=RandomizationCfg(enabled=cfg.randomize),
-            jacobian=cfg.jacobian,
-            impratio=cfg.impratio,
-        )
-        self.env = FallEnv(get_scenario(cfg.scenario), env_cfg, seed)
-        self.n = cfg.num_envs
+        self.env = FallEnv(get_scenario(cfg.scenario), cfg.env, seed)
+        self.n = cfg.env.sim.num_envs
         self.max_episode_length = int(round(cfg.episode_s / CONTROL_DT_S))
         sim = self.env.sim
         self._ones = np.ones(self.n)

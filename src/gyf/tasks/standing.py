@@ -16,9 +16,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gyf.tasks.fall_env import EnvCfg
 from gyf.tasks.modes import STANDING, Mode
 from gyf.tasks.observations import projected_gravity
-from gyf.tasks.rl_task import RLTask, TaskCfg
+from gyf.tasks.rl_task import RLTask, TaskCfg, training_env
 
 # An episode fails (ends without bootstrapping) once the trunk is this low or the nose points
 # down, and, once the robot has been upright (forward axis above UPRIGHT_FORWARD_Z), as soon as
@@ -53,7 +54,7 @@ class StandingRewardScales:
 
 @dataclass(frozen=True)
 class StandingTaskCfg(TaskCfg):
-    num_envs: int = 2048
+    env: EnvCfg = field(default_factory=lambda: training_env(2048))
     episode_s: float = 5.0
     scenario: str = "train_standing"
     rewards: StandingRewardScales = field(default_factory=StandingRewardScales)
@@ -64,7 +65,7 @@ class StandingTask(RLTask):
     goal_modes = (Mode.STANDING,)
 
     def __init__(self, cfg: StandingTaskCfg, seed: int):
-        self._was_upright = np.zeros(cfg.num_envs, dtype=bool)
+        self._was_upright = np.zeros(cfg.env.sim.num_envs, dtype=bool)
         super().__init__(cfg, cfg.rewards, seed)
 
     def _begin(self, ids: np.ndarray) -> None:

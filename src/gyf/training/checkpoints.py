@@ -28,10 +28,29 @@ def saved_train_cfg(path: Path) -> dict:
     if not isinstance(data, dict) or "train_cfg" not in data:
         raise UserError(f"{str(path)!r} is not a training checkpoint")
     cfg = {k: v for k, v in data["train_cfg"].items() if k not in ("resume", "init_from", "init_std")}
-    if "impratio" not in cfg.get("task", {}):
-        # Runs from before the field existed stepped the model's contact model: continue so.
-        cfg["task"] = {**cfg.get("task", {}), "impratio": IMPRATIO}
+    cfg["task"] = migrate_task_cfg(cfg.get("task", {}))
     return cfg
+
+
+# The environment fields a task config held flat before it embedded ``EnvCfg``.
+_FLAT_SIM_FIELDS = ("num_envs", "action_delay_s", "nthread", "jacobian", "impratio")
+
+
+def migrate_task_cfg(task: dict) -> dict:
+    """A saved task config in today's shape: flat simulation fields and on/off noise and randomization
+    move into ``env``. A run from before ``impratio`` existed stepped the model's contact model, and
+    continues so."""
+    if "env" in task:
+        return task
+    out = {k: v for k, v in task.items() if k not in (*_FLAT_SIM_FIELDS, "noise", "randomize")}
+    sim = {k: task[k] for k in _FLAT_SIM_FIELDS if k in task}
+    sim.setdefault("impratio", IMPRATIO)
+    out["env"] = {
+        "sim": sim,
+        "noise": {"enabled": task.get("noise", True)},
+        "randomization": {"enabled": task.get("randomize", True)},
+    }
+    return out
 
 
 def check_init_checkpoint(path: Path) -> None:

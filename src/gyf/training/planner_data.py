@@ -24,7 +24,7 @@ import dataclasses
 import json
 import time
 import zipfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import mujoco
@@ -36,12 +36,11 @@ from gyf.controllers.planner_rules import NUM_SKILLS, LabelStateMachine, Skill
 from gyf.controllers.registry import make_controller
 from gyf.errors import UserError
 from gyf.sim.arrays import vec_norm
-from gyf.sim.batch_sim import CONTROL_DT_S, BatchSim
+from gyf.sim.batch_sim import CONTROL_DT_S, BatchSim, SimCfg
 from gyf.sim.physics import kinematic_acc
-from gyf.sim.randomization import RandomizationCfg
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.modes import Mode
-from gyf.tasks.observations import OBS_HISTORY_DIM, NoiseCfg
+from gyf.tasks.observations import OBS_HISTORY_DIM
 from gyf.tasks.scenarios import get_scenario
 from gyf.tasks.starts import PLANNER_BALL_PROBABILITY, PLANNER_HORIZON_S, PLANNER_WORKING_S
 from gyf.training.config import cfg_to_dict
@@ -56,9 +55,8 @@ class PlannerDataCfg:
     """Planner data collection: how many rollouts, which low-level controllers, which noise."""
 
     rollouts: int = 1000
-    num_envs: int = 250
-    """Environments stepped together (a finished rollout's environment starts the next one)."""
-    nthread: int = 2
+    env: EnvCfg = field(default_factory=lambda: EnvCfg(sim=SimCfg(num_envs=250)))
+    """The environments (``env.sim.num_envs`` stepped together: a finished rollout's environment starts the next one)."""
     seed: int = 0
     working: str = "standing"
     working_checkpoint: Path | None = None
@@ -91,9 +89,6 @@ class PlannerDataCfg:
     standing_working_s: float = 2.0
     height_input_noise_m: float = 0.02
     """Std of the Gaussian noise on the previous-height input (about the planner's expected error)."""
-    noise: bool = True
-    randomize: bool = True
-    action_delay_s: float = 0.02
 
 
 STEP_FIELDS = ("obs_history", "cmd", "prev_height_m", "prev_sigma", "sigma", "height_m", "mode", "rollout", "step")
@@ -164,8 +159,8 @@ class _RolloutBuffer:
 
 def collect(cfg: PlannerDataCfg, show_progress: bool = True) -> PlannerDataset:
     """Run ``cfg.rollouts`` labelled rollouts (see the module docstring)."""
-    if cfg.rollouts <= 0 or cfg.num_envs <= 0 or cfg.nthread <= 0:
-        raise UserError("--collect.rollouts, --collect.num-envs and --collect.nthread must be positive")
+    if cfg.rollouts <= 0:
+        raise UserError("--collect.rollouts must be positive")
     if not 0.0 <= cfg.ball_probability <= 1.0:
         raise UserError(f"--collect.ball-probability must be in [0, 1], got {cfg.ball_probability}")
     if not 0.0 <= cfg.drop_fraction < 1.0:
@@ -225,11 +220,8 @@ def collect(cfg: PlannerDataCfg, show_progress: bool = True) -> PlannerDataset:
 
 def _collect_pass(cfg: PlannerDataCfg, sc, rollouts: int, seed: int, falling: bool, show_progress: bool):
     """``rollouts`` labelled rollouts of scenario ``sc``; returns (rollouts, ball (R,), end (R,), dropped)."""
-    n = min(cfg.num_envs, rollouts)
-    env_cfg = EnvCfg(
-        n, cfg.action_delay_s, cfg.nthread, NoiseCfg(enabled=cfg.noise), RandomizationCfg(enabled=cfg.randomize)
-    )
-    env = FallEnv(sc, env_cfg, seed)
+    n = min(cfg.env.sim.num_envs, rollouts)
+    env = FallEnv(sc, dataclasses.replace(cfg.env, sim=dataclasses.replace(cfg.env.sim, num_envs=n)), seed)
     controllers = (
         make_controller(cfg.working, n, cfg.working_checkpoint),
         make_controller(cfg.transition, n, cfg.transition_checkpoint),

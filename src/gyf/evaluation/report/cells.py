@@ -26,7 +26,7 @@ from gyf.evaluation.report.stats import align_from, ball_gone_substep, mean_std,
 from gyf.evaluation.runner import EvalResult, rollout_progress, run_rollouts
 from gyf.policy_store import shipped_policy_path
 from gyf.robot.go1_model import PHYSICS_DT_S
-from gyf.sim.batch_sim import CONTROL_DT_S, SUBSTEPS
+from gyf.sim.batch_sim import CONTROL_DT_S, SUBSTEPS, SimCfg
 from gyf.tasks.fall_env import EnvCfg
 from gyf.tasks.registry import SHIPPED_POLICIES
 from gyf.tasks.scenarios import Scenario, get_scenario
@@ -216,7 +216,7 @@ def run_cell(cell: Cell, cfg: ReproduceCfg, files: dict[str, Path], key: dict, p
     d = cell.dir(cfg.out)
     (d / "cell.json").unlink(missing_ok=True)
     before = set(progress.task_ids)
-    env_cfg = EnvCfg(num_envs=cfg.envs, nthread=cfg.threads)
+    env_cfg = EnvCfg(sim=SimCfg(num_envs=cfg.envs, nthread=cfg.threads))
     result = run_rollouts(
         cell.controller,
         cell.scenario,
