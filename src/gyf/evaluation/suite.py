@@ -9,8 +9,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from gyf.evaluation.report.cells import Cell, ReproduceCfg, resolve_policies, run_cells, sha256, summary
+from gyf.evaluation.report.cells import Cell, ReproduceCfg, resolve_policies, run_cells, summary
 from gyf.evaluation.report.paper import PAPER_TABLE_I
+from gyf.files import sha256_file
 from gyf.tasks.scenarios import get_scenario
 
 _KEYS = ("peak_contact_force_n", "peak_base_jerk_m_s3", "peak_base_net_force_n")
@@ -69,7 +70,7 @@ def suite(
     """Run (or read back) the cells, write ``DIR/results.md`` and return its path."""
     files, _ = resolve_policies(cfg.policies)
     cells = [Cell(c, get_scenario(sc)) for sc in scenarios for c in controllers]
-    run_cells(cells, cfg, files, {n: sha256(p) for n, p in files.items()}, show_progress)
+    run_cells(cells, cfg, files, {n: sha256_file(p) for n, p in files.items()}, show_progress)
     summaries = [summary(cfg, c.controller, c.scenario.name) for c in cells]
     out = cfg.out / "results.md"
     out.write_text(suite_table(summaries) + "\n" + reduction_table(summaries))

@@ -55,13 +55,8 @@ class ExportReport:
     samples: int
 
 
-def export_onnx(policy_path: Path, out: Path, samples: int = 256, seed: int = 0) -> ExportReport:
-    import onnxruntime as ort
-
-    actor, info = load_actor(policy_path)
-    model = JointTargetPolicy(actor, policy_action_space(info)).eval()
-    dummy = torch.zeros(1, OBS_HISTORY_DIM)
-    out.parent.mkdir(parents=True, exist_ok=True)
+def to_onnx(model: nn.Module, dummy: torch.Tensor, out: Path, input_name: str, output_names: list[str]) -> None:
+    """``model`` as an ONNX file at ``out`` (opset 18, any batch size): one input, the named outputs."""
     # torch.export's exporter warns about its own internals (pytree API, torchvision ops).
     logging.getLogger("torch.onnx").setLevel(logging.ERROR)
     with warnings.catch_warnings():
@@ -70,13 +65,23 @@ def export_onnx(policy_path: Path, out: Path, samples: int = 256, seed: int = 0)
             model,
             (dummy,),
             str(out),
-            input_names=["obs_history"],
-            output_names=["joint_targets_rad"],
+            input_names=[input_name],
+            output_names=output_names,
             dynamic_shapes=({0: torch.export.Dim("batch", min=1)},),
             opset_version=18,
             dynamo=True,
             verbose=False,
         )
+
+
+def export_onnx(policy_path: Path, out: Path, samples: int = 256, seed: int = 0) -> ExportReport:
+    import onnxruntime as ort
+
+    actor, info = load_actor(policy_path)
+    model = JointTargetPolicy(actor, policy_action_space(info)).eval()
+    dummy = torch.zeros(1, OBS_HISTORY_DIM)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    to_onnx(model, dummy, out, "obs_history", ["joint_targets_rad"])
     # Sample observations around the normalizer's statistics: the inputs the policy sees.
     rng = np.random.default_rng(seed)
     mean = actor.obs_mean.numpy()

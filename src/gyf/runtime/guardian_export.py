@@ -12,8 +12,6 @@ them: the inputs the deployed networks will meet, not samples around the normali
 
 from __future__ import annotations
 
-import logging
-import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,10 +26,11 @@ from gyf.controllers.planner import CMD, PLANNER_INPUT_DIM, PREV_HEIGHT, PREV_SI
 from gyf.controllers.policy import load_actor, policy_action_space
 from gyf.controllers.registry import GUARDIANS, LEARNED, make_controller
 from gyf.errors import UserError
+from gyf.files import sha256_file
 from gyf.policy_store import shipped_policy_path
 from gyf.robot import go1_constants as c
-from gyf.runtime.export import JointTargetPolicy
-from gyf.runtime.manifest import SKILLS, sha256_file, write_manifest
+from gyf.runtime.export import JointTargetPolicy, to_onnx
+from gyf.runtime.manifest import SKILLS, write_manifest
 from gyf.sim.batch_sim import ACTION_DELAY_S, CONTROL_DT_S, SimCfg
 from gyf.tasks import observations as ob
 from gyf.tasks.actions import ACTION_DEFAULT_RAD, ACTION_SCALE_RAD, Q_AVG_RAD
@@ -129,24 +128,6 @@ class _PlannerGraph(torch.nn.Module):
 
     def forward(self, x):
         return self.net(x)
-
-
-def _to_onnx(model: torch.nn.Module, dummy: torch.Tensor, out: Path, inp: str, outs: list[str]) -> None:
-    # torch.export's exporter warns about its own internals (pytree API, torchvision ops).
-    logging.getLogger("torch.onnx").setLevel(logging.ERROR)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", FutureWarning)
-        torch.onnx.export(
-            model,
-            (dummy,),
-            str(out),
-            input_names=[inp],
-            output_names=outs,
-            dynamic_shapes=({0: torch.export.Dim("batch", min=1)},),
-            opset_version=18,
-            dynamo=True,
-            verbose=False,
-        )
 
 
 def _session(path: Path):
@@ -255,7 +236,7 @@ def export_guardian(
     checks: list[Check] = []
 
     net, _ = load_planner(files.get("planner") or shipped_policy_path("planner"))
-    _to_onnx(
+    to_onnx(
         _PlannerGraph(net).eval(), torch.zeros(1, PLANNER_INPUT_DIM), out / "planner.onnx", "x", ["logits", "height_m"]
     )
     with torch.inference_mode():
@@ -280,7 +261,7 @@ def export_guardian(
         space = policy_action_space(info)
         model = JointTargetPolicy(actor, space).eval()
         file = f"{skill}.onnx"
-        _to_onnx(model, torch.zeros(1, ob.OBS_HISTORY_DIM), out / file, "obs_history", ["joint_targets_rad"])
+        to_onnx(model, torch.zeros(1, ob.OBS_HISTORY_DIM), out / file, "obs_history", ["joint_targets_rad"])
         with torch.inference_mode():
             expected = model(torch.from_numpy(history)).numpy()
         got = _session(out / file).run(None, {"obs_history": history})[0]

@@ -13,7 +13,6 @@ A loaded manifest is checked: format and version, every file present with its ha
 
 from __future__ import annotations
 
-import hashlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from gyf.errors import UserError
+from gyf.files import sha256_file
 
 MANIFEST_FORMAT = "gyf-guardian"
 # Raised whenever a field changes meaning; the runtime refuses other versions.
@@ -131,14 +131,6 @@ class Manifest:
 
     def path(self, file: str) -> Path:
         return self.root / file
-
-
-def sha256_file(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def write_manifest(root: Path, data: dict) -> Path:

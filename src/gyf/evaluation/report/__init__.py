@@ -42,7 +42,6 @@ from gyf.evaluation.report.cells import (
     plan_cells,
     resolve_policies,
     run_cells,
-    sha256,
     shown_path,
     summary,
 )
@@ -52,6 +51,7 @@ from gyf.evaluation.report.paper import TABLE_I_EXTRA
 from gyf.evaluation.report.phase_plane import phase_plane
 from gyf.evaluation.report.table_i import table_i
 from gyf.evaluation.report.table_ii import table_ii
+from gyf.files import sha256_file
 
 __all__ = ["ReproduceCfg", "reproduce", "resolve_policies"]
 
@@ -136,7 +136,7 @@ def reproduce(cfg: ReproduceCfg, command: str, show_progress: bool = True) -> Pa
     files, notes = resolve_policies(cfg.policies)
     for n in notes:
         print(f"gyf reproduce: ablation not run: {n}", file=sys.stderr)
-    hashes = {n: sha256(p) for n, p in files.items()}
+    hashes = {n: sha256_file(p) for n, p in files.items()}
     torch.set_num_threads(cfg.torch_threads)
     cells = plan_cells(cfg, ablation=ABLATION_POLICY in files)
     t0 = time.perf_counter()
