@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from gyf.errors import ConfigError
 from gyf.robot import go1_constants as c
 from gyf.robot.go1_model import PHYSICS_DT_S, SceneCfg
 from gyf.sim.batch_sim import BatchSim, SimCfg
@@ -199,8 +200,8 @@ def test_sparse_and_dense_jacobians_step_the_same_physics():
 
 
 def test_unknown_jacobian_layout_is_refused():
-    with pytest.raises(ValueError, match="jacobian must be one of"):
-        BatchSim(SimCfg(num_envs=1, jacobian="banded"))
+    with pytest.raises(ConfigError, match="jacobian must be one of"):
+        SimCfg(num_envs=1, jacobian="banded")
 
 
 def test_training_contact_model_lands_the_robot_where_evaluation_does():
@@ -223,8 +224,18 @@ def test_training_contact_model_lands_the_robot_where_evaluation_does():
 
 def test_non_positive_impratio_is_refused():
     for bad in (0.0, -1.0, float("nan")):
-        with pytest.raises(ValueError, match="impratio must be a positive number"):
-            BatchSim(SimCfg(num_envs=1, impratio=bad))
+        with pytest.raises(ConfigError, match="impratio must be a positive number"):
+            SimCfg(num_envs=1, impratio=bad)
+
+
+@pytest.mark.parametrize(
+    "kwargs,field",
+    [({"num_envs": 0}, "num_envs"), ({"action_delay_s": 0.013}, "action_delay_s"), ({"nthread": 0}, "nthread")],
+)
+def test_a_simulation_config_refuses_values_out_of_range(kwargs, field):
+    with pytest.raises(ConfigError) as e:
+        SimCfg(**kwargs)
+    assert e.value.owner is SimCfg and e.value.field == field
 
 
 @pytest.mark.parametrize("impratio", [10.0, 100.0])

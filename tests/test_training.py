@@ -49,7 +49,7 @@ def test_training_writes_a_loadable_checkpoint_and_curve(trained):
     assert out.shape == (3, 12) and torch.isfinite(out).all()
     rows = (log_dir / "progress.csv").read_text().strip().splitlines()
     assert len(rows) == 3  # header + 2 iterations
-    assert json.loads((log_dir / "config.json").read_text())["task"]["num_envs"] == 8
+    assert json.loads((log_dir / "config.json").read_text())["task"]["env"]["sim"]["num_envs"] == 8
 
 
 def test_resume_continues_from_the_saved_iteration(trained, tmp_path):

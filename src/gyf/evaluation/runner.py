@@ -2,7 +2,7 @@
 
 Outputs in ``out_dir``: ``rollouts.csv`` (one row per rollout), ``summary.json``
 (means and standard deviations over the stable rollouts; the physics protocol's peaks under
-the metric keys, the paper's protocol's under ``paper_protocol``, see ``metrics.py``) and ``series.npz``
+the metric keys, the paper's protocol's under ``paper_protocol``, see ``tasks/safety.py``) and ``series.npz``
 (physics-rate non-foot contact force and joint-torque magnitude per rollout).
 With ``record_states`` the result also holds every rollout's robot state at
 control rate (``RolloutStates``), for phase planes; off by default, it costs
