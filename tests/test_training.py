@@ -221,7 +221,9 @@ def test_standing_and_recovery_tasks_pull_towards_their_mode(task_cfg, task_cls,
     np.testing.assert_allclose(task._nominal_q[task.target_index()], np.tile(target.q, (2, 1)))
     step = task.step(np.zeros((2, 12)))
     assert np.isfinite(step.reward).all()
-    assert "Reward/stable_mode_bonus" not in step.log or step.log["Reward/stable_mode_bonus"] >= 0
+    # The bonus counts exactly the environments the classifier puts in the task's goal mode after the step.
+    in_goal = np.isin(task.env.modes(), task.goal_modes).mean()
+    assert step.log["Term/stable_mode_bonus"] == pytest.approx(in_goal)
 
 
 def test_standing_task_rewards_standing_over_lying():
