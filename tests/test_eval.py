@@ -108,6 +108,13 @@ def test_standup_reports_standing_success():
     assert r.summary["standing_success_fraction"] == 0.0  # holding the regular pose never stands up
     assert r.summary["final_mode_fraction"]["regular"] == 1.0
     assert r.contact_series_n.shape == (2, 12 * 50 * 4)
+    assert r.summary["stance_non_foot_contact_n"] < 1.0  # on its four feet, nothing else touches
+
+
+def test_standup_reports_the_non_foot_contact_a_robot_leans_on():
+    """Holding the reversed pose from a regular start swings the legs up: the trunk ends on the floor."""
+    r = run_rollouts("hold-reversed", "standup", 2, seed=0, env_cfg=EnvCfg(SimCfg(num_envs=2)), show_progress=False)
+    assert r.summary["stance_non_foot_contact_n"] > 50.0  # a good part of the robot's 12.7 kg
 
 
 def test_disturbance_scenarios_report_whether_the_working_phase_held():

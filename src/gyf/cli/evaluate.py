@@ -154,6 +154,8 @@ def run_eval(cmd: EvalCmd) -> None:
         table.add_row(
             "on the hind feet when the disturbance came", f"{100 * s['standing_at_disturbance_fraction']:.1f} %", ""
         )
+    if "stance_non_foot_contact_n" in s:
+        table.add_row("non-foot ground contact, last second (mean)", f"{s['stance_non_foot_contact_n']:.1f} N", "")
     if "standing_success_fraction" in s:
         table.add_row(
             "standing success (up within 2 s, up at the end)", f"{100 * s['standing_success_fraction']:.1f} %", ""

@@ -40,6 +40,7 @@ from gyf.tasks.safety import METRIC_KEYS, PaperProtocolPeaks, SafetyPeaks
 from gyf.tasks.scenarios import Scenario, get_scenario
 
 STANDUP_WITHIN_S = 2.0  # standing_success: standing by then, and still standing at the end
+STANCE_WINDOW_S = 1.0  # the stance's non-foot ground contact: averaged over the last second
 
 
 @dataclass(frozen=True)
@@ -192,6 +193,10 @@ def run_rollouts(
         ok = ~unstable_all
         success = stood_up & (final_mode == Mode.STANDING)
         summary["standing_success_fraction"] = float(success[ok].mean()) if ok.any() else 0.0
+        # A robot kneeling on its shins stands on more than its feet: the non-foot ground contact
+        # it leans on, per rollout averaged over the last second, then over the rollouts.
+        last = contact[:, -int(round(STANCE_WINDOW_S / PHYSICS_DT_S)) :].mean(axis=1)
+        summary["stance_non_foot_contact_n"] = float(last[ok].mean()) if ok.any() else None
     states = RolloutStates(qpos_all, ball_all) if record_states else None
     return EvalResult(summary, peaks, paper_peaks, final_mode, unstable_all, contact, torque, peak_body, wall, states)
 
