@@ -50,6 +50,8 @@ class StandingRewardScales:
     balance_hind_feet_air: float = -0.05
     smooth_torque: float = -1.0e-4
     smooth_action_rate: float = -0.01
+    # Off in the shipped policy, which kneels on its calves (docs/results.md): the stance's own cost.
+    safety_ground_contact: float = 0.0
 
 
 @dataclass(frozen=True)
