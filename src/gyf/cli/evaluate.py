@@ -80,11 +80,13 @@ class RenderCmd:
 
 @dataclass(frozen=True)
 class ModelCmd:
-    """Write the generated Go1 MJCF (with optional stage and ball) to a file."""
+    """Write the generated Go1 MJCF (with optional stage and ball) to a file, or compare another Go1 model with it."""
 
     out: Path = Path("go1.xml")
     stage: bool = False
     ball: bool = False
+    compare: Path | None = None
+    """An MJCF of a Go1: print how its masses, inertias, joint ranges, link lengths and effort limits differ from gyf's."""
 
 
 def _policy_overrides(entries: tuple[str, ...], controller: str, working: str) -> dict[str, Path]:
@@ -234,8 +236,23 @@ def run_render(cmd: RenderCmd) -> None:
 
 
 def run_model(cmd: ModelCmd) -> None:
-    from gyf.robot.go1_model import SceneCfg, go1_xml
+    from gyf.robot.go1_model import SceneCfg, build_model, go1_xml
 
+    if cmd.compare is not None:
+        from rich.console import Console
+        from rich.table import Table
+
+        from gyf.robot.model_file import compare, load_mjcf
+
+        rows = compare(build_model(), load_mjcf(cmd.compare), f"model file {str(cmd.compare)!r}")
+        table = Table(title=f"{cmd.compare} against gyf's Go1")
+        for col, just in (("quantity", "left"), ("gyf", "right"), ("file", "right"), ("change", "right")):
+            table.add_column(col, justify=just)
+        for key, ours, theirs, rel in rows:
+            change = "-" if rel != rel else ("same" if abs(rel) < 5e-4 else f"{100 * rel:+.1f} %")
+            table.add_row(key, f"{ours:.4g}", f"{theirs:.4g}", change)
+        Console(width=100).print(table)
+        return
     check_writable_dir(cmd.out.parent if str(cmd.out.parent) else Path("."))
     cmd.out.write_text(go1_xml(SceneCfg(stage=cmd.stage, ball=cmd.ball)))
     print(f"wrote {cmd.out}")
