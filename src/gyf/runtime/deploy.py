@@ -8,6 +8,8 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
 from gyf.errors import UserError
 from gyf.runtime.manifest import load_manifest
 from gyf.runtime.protocol import UdpRobot
@@ -39,8 +41,11 @@ def deploy_sim(
     randomize: bool = True,
     noise: bool = True,
     stop_state_after_s: float | None = None,
+    show_progress: bool = False,
 ) -> SimRun:
-    """Start ``python -m gyf.runtime.sim_robot`` and run the runtime against it until its last rollout (or a fault)."""
+    """Start ``python -m gyf.runtime.sim_robot`` and run the runtime against it until its last rollout (or a fault).
+
+    ``show_progress``: a bar of the rollouts in real time (its refresh thread runs at 10 Hz, off the loop)."""
     m = load_manifest(guardian_dir)
     robot = UdpRobot(0, ("127.0.0.1", 0))
     args = [
@@ -70,7 +75,13 @@ def deploy_sim(
                 f"the simulated robot did not start: {(proc.stderr.read().strip().splitlines() or ['?'])[-1]}"
             )
         robot.robot_addr = ("127.0.0.1", int(line.rsplit(":", 1)[1]))
-        result = run(robot, m, cfg, log)
+        with Progress(
+            TextColumn(f"{scenario} in real time"), BarColumn(), MofNCompleteColumn(), TextColumn("rollouts"),
+            TimeElapsedColumn(), TimeRemainingColumn(), disable=not show_progress,
+        ) as progress:  # fmt: skip
+            bar = progress.add_task("deploy", total=rollouts)
+            result = run(robot, m, cfg, log, on_episode=lambda k: progress.update(bar, completed=k))
+            progress.update(bar, completed=rollouts if result.ok else progress.tasks[0].completed)
         summary, code = None, None
         if result.ok and result.fault == "none":
             rest, _ = proc.communicate(timeout=10.0)
@@ -115,6 +126,7 @@ def run_deploy_cmd(cmd) -> str:
             cmd.randomize,
             cmd.noise,
             cmd.stop_state_after_s,
+            show_progress=True,
         )
         result, summary = r.result, r.summary
     if not result.ok:

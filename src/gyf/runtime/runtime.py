@@ -22,6 +22,7 @@ import math
 import signal
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
@@ -172,8 +173,12 @@ def run(
     cfg: RuntimeCfg = RuntimeCfg(),
     log_path: Path | None = None,
     policy: GuardianPolicy | None = None,
+    on_episode: Callable[[int], None] | None = None,
 ) -> RunResult:
-    """The loop until a stop signal, ``cfg.duration_s``, the robot's last rollout, or a fault (see the module doc)."""
+    """The loop until a stop signal, ``cfg.duration_s``, the robot's last rollout, or a fault (see the module doc).
+
+    ``on_episode(k)`` is called when the robot's k-th rollout begins (a progress display), off the
+    hot path: once a rollout."""
     policy = policy or GuardianPolicy(m)
     period = m.control_dt_s
     lay = m.obs
@@ -226,6 +231,8 @@ def run(
                     if fault == "none" and s is not None:
                         if s.episode != episode:  # a new rollout of the simulated robot, or the first state
                             episode = s.episode
+                            if on_episode is not None:
+                                on_episode(episode)
                             policy.reset()
                             last_action = s.q_rad.copy()
                             history[:] = observation(s, last_action, m, threshold)
