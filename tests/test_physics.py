@@ -273,3 +273,24 @@ def test_code_damping_torque_is_minus_40_times_velocity():
     qdot = sim.qvel[0, 6:18].copy()
     rec = sim.step(np.zeros((1, 12)), kp_scale=np.zeros(1))  # no kd_scale: back to Kd 0.5
     np.testing.assert_allclose(rec.torque[0, 0], -0.5 * qdot, rtol=1e-6, atol=1e-9)
+
+
+def test_effort_scale_sets_the_motors_torque_limits():
+    sim = BatchSim(SimCfg(num_envs=1, action_delay_s=0.0, effort_scale=0.6))
+    start(sim, 1.0, REGULAR)
+    target = REGULAR.q.copy()
+    target[[0, 1, 2]] = [0.863, 4.5, -0.888]  # far from the pose: every one of the three saturates
+    sim.qpos[0, 7:10] = [-0.8, 0.0, -2.8]
+    sim.batch.forward()
+    rec = sim.step(target[None])
+    np.testing.assert_allclose(np.abs(rec.torque[0, 0, :3]), 0.6 * c.TORQUE_LIMITS_NM[:3], rtol=1e-9)
+
+
+def test_scene_fields_set_the_stage_and_the_ball():
+    from gyf.robot.go1_model import build_model
+
+    m = build_model(SceneCfg(stage=True, ball=True, stage_height_m=0.7, ball_mass_kg=5.0))
+    assert m.geom("stage").size[2] == pytest.approx(0.35) and m.geom("stage").pos[2] == pytest.approx(0.35)
+    assert m.body("ball").mass[0] == pytest.approx(5.0)
+    with pytest.raises(ConfigError, match="ball_mass_kg must be a positive number"):
+        SceneCfg(ball_mass_kg=-1.0)

@@ -197,3 +197,14 @@ def test_train_code_strikes_only_the_crouched_half_with_the_code_launch():
     assert (np.abs(vel[:, :2]) >= 1.0).all() and (np.abs(vel[:, :2]) <= 5.0).all()
     np.testing.assert_allclose(vel[:, 2], 0.0)
     assert env.sim.model.geom("ball").size[0] == pytest.approx(0.17)
+
+
+def test_a_higher_stage_puts_the_robot_on_its_top():
+    import dataclasses
+
+    sc = get_scenario("stage")
+    high = dataclasses.replace(sc, scene=dataclasses.replace(sc.scene, stage_height_m=0.8))
+    kin = Kinematics(high.scene)
+    st = high.sample(kin, np.random.default_rng(0), 3)
+    for q in st.qpos:
+        assert abs(kin.lowest_point(q) - 0.801) < 1e-9  # 1 mm above the 0.8 m stage

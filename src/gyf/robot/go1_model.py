@@ -16,10 +16,12 @@ MuJoCo already drops parent-child pairs (hip-trunk, thigh-hip, ...).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
 
+from gyf.errors import ConfigError
 from gyf.robot import go1_constants as c
 
 WORLD_BIT, TRUNK_BIT, LEGS_BIT, BALL_BIT = 1, 2, 4, 8
@@ -45,6 +47,14 @@ class SceneCfg:
     stage: bool = False
     ball: bool = False
     ball_radius_m: float = BALL_RADIUS_M
+    ball_mass_kg: float = BALL_MASS_KG
+    stage_height_m: float = STAGE_HEIGHT_M
+
+    def __post_init__(self):
+        for name in ("ball_radius_m", "ball_mass_kg", "stage_height_m"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ConfigError(SceneCfg, name, f"must be a positive number, got {v}")
 
 
 def _vec(v) -> str:
@@ -127,13 +137,13 @@ def go1_xml(scene: SceneCfg = SceneCfg()) -> str:
     world_geom = f'contype="{WORLD_BIT}" conaffinity="{TRUNK_BIT | LEGS_BIT | BALL_BIT}"'
     stage = ""
     if scene.stage:
-        h, s = STAGE_HEIGHT_M / 2, STAGE_HALF_SIZE_M
+        h, s = scene.stage_height_m / 2, STAGE_HALF_SIZE_M
         stage = f'    <geom name="stage" type="box" size="{s} {s} {h}" pos="{-s} 0 {h}" material="stage" {world_geom}/>'
     ball = ""
     if scene.ball:
         ball = f"""    <body name="ball" pos="{_vec(BALL_PARK_POS)}" gravcomp="1">
       <freejoint name="ball_free"/>
-      <geom name="ball" type="sphere" size="{scene.ball_radius_m:g}" mass="{BALL_MASS_KG}" material="ball" solmix="0"
+      <geom name="ball" type="sphere" size="{scene.ball_radius_m:g}" mass="{scene.ball_mass_kg:g}" material="ball" solmix="0"
             contype="{BALL_BIT}" conaffinity="{WORLD_BIT | TRUNK_BIT | LEGS_BIT}"/>
     </body>"""
     legs = "".join(_leg_xml(leg) for leg in c.LEG_NAMES)

@@ -52,6 +52,8 @@ class SimCfg:
     The same equations either way (states agree to 1e-13 after a step). Sparse is ~18 % faster
     on training states here: it keeps the parked ball's 6 DoFs out of the robot's factorization.
     Evaluation keeps "auto", so the published report stays bit-reproducible."""
+    effort_scale: float = 1.0
+    """The motors' torque limits as a share of the Go1's (23.7 / 23.7 / 35.55 N·m): weaker or stronger motors."""
     impratio: float = IMPRATIO
     """Frictional/normal impedance ratio of the contact model. Evaluation keeps the model's 100;
     training defaults to 10, whose solver converges in fewer iterations (``tasks/rl_task.py``)."""
@@ -70,6 +72,8 @@ class SimCfg:
             )
         if self.jacobian not in JACOBIANS:
             raise ConfigError(SimCfg, "jacobian", f"must be one of {', '.join(JACOBIANS)}, got {self.jacobian!r}")
+        if not (math.isfinite(self.effort_scale) and self.effort_scale > 0):
+            raise ConfigError(SimCfg, "effort_scale", f"must be a positive number, got {self.effort_scale}")
         if not (math.isfinite(self.impratio) and self.impratio > 0):
             raise ConfigError(SimCfg, "impratio", f"must be a positive number, got {self.impratio}")
 
@@ -105,6 +109,7 @@ class BatchSim:
         self.model = build_model(scene)
         self.model.opt.jacobian = JACOBIANS[cfg.jacobian]
         self.model.opt.impratio = cfg.impratio
+        self.model.actuator_forcerange[:] *= cfg.effort_scale
         self.batch = mjbatch.Batch(self.model, cfg.num_envs, nthread=cfg.nthread)
         m = self.model
         self.nbody = m.nbody

@@ -50,6 +50,7 @@ class Kinematics:
     """Forward kinematics on one scratch MjData, for placing sampled robots."""
 
     def __init__(self, scene: SceneCfg):
+        self.scene = scene
         self.model = build_model(scene)
         self.data = mujoco.MjData(self.model)
         m = self.model

@@ -102,7 +102,7 @@ def sample_stage(kin: Kinematics, rng: np.random.Generator, k: int) -> InitialSt
     policy's own stance differs from the nominal pose, and settling into it walks the
     robot off the edge within a second (docs/simulation.md).
     """
-    st = _near_standing(kin, rng, k, ground_z=STAGE_HEIGHT_M)
+    st = _near_standing(kin, rng, k, ground_z=kin.scene.stage_height_m)
     heading = rng.choice([0.0, np.pi], size=k) + rng.uniform(-0.2, 0.2, size=k)
     turn = axis_angle_quat(np.array([0.0, 0.0, 1.0]), heading)
     st.qpos[:, 3:7] = quat_mul(turn, st.qpos[:, 3:7])
@@ -111,7 +111,7 @@ def sample_stage(kin: Kinematics, rng: np.random.Generator, k: int) -> InitialSt
         feet = kin.hind_feet_pos(st.qpos[i])
         st.qpos[i, 0] += -edge_gap[i] - feet[:, 0].max()
         st.qpos[i, 1] -= feet[:, 1].mean()
-    rest_on(kin, st, STAGE_HEIGHT_M, 0.001)
+    rest_on(kin, st, kin.scene.stage_height_m, 0.001)
     st.qvel[:, 0] = rng.uniform(*STAGE_PUSH_M_S, size=k)
     return st
 
