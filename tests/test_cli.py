@@ -33,6 +33,8 @@ def run_cli(*args):
         (["eval", "--env.sim.num-envs", "0"], "--env.sim.num-envs must be positive"),
         (["eval", "--env.randomization.friction", "0", "1"], "--env.randomization.friction must be positive"),
         (["eval", "--env.noise.gravity", "-1"], "--env.noise.gravity must be a non-negative half-width"),
+        (["eval", "--env.noise.imu-dropout-s", "0.03"], "--env.noise.imu-dropout-s must be a non-negative multiple"),
+        (["eval", "--env.sim.effort-scale", "0"], "--env.sim.effort-scale must be a positive number"),
         (["eval", "--controller", "damping", "--checkpoint", "x.pt"], "takes no --checkpoint"),
         (["eval", "--env.sim.impratio", "0"], "--env.sim.impratio must be a positive number"),
         (["eval", "--controller", "gyf", "--policy", "transition"], "--policy expects NAME=FILE"),

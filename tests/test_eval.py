@@ -154,3 +154,25 @@ def test_every_evaluation_writes_both_protocols(tmp_path):
     ours = np.array([float(row["peak_contact_force_n"]) for row in rows])
     assert (np.array([float(row["paper_peak_contact_force_n"]) for row in rows]) <= ours * 1.5).all()
     assert summary["paper_protocol"]["peak_base_jerk_m_s3"]["mean"] < summary["peak_base_jerk_m_s3"]["mean"] / 2
+
+
+def test_an_imu_dropout_holds_gyro_and_gravity_from_the_falls_start():
+    """Fixed PD targets, so both runs move the same; noise off. The dropout's readings stay at the start's for
+    10 steps (0.2 s: the drop lands within them), then follow the robot again; the joints are never held."""
+    from gyf.tasks.observations import ANG_VEL, GRAVITY, JOINT_POS, NoiseCfg
+
+    def run(dropout_s):
+        env = FallEnv(
+            get_scenario("drop"), EnvCfg(SimCfg(num_envs=2), NoiseCfg(enabled=False, imu_dropout_s=dropout_s)), seed=4
+        )
+        obs = [env.reset()[:, -46:]]
+        for _ in range(15):
+            obs.append(env.step(PDCommand(np.tile(REGULAR.q, (2, 1)), np.ones(2))).obs_history[:, -46:])
+        return np.stack(obs)  # (16, 2, 46)
+
+    live, held = run(0.0), run(0.2)
+    imu = np.r_[np.arange(46)[ANG_VEL], np.arange(46)[GRAVITY]]
+    np.testing.assert_array_equal(held[1:11][..., imu], np.broadcast_to(live[0][..., imu], (10, 2, 6)))
+    assert np.abs(live[1:11][..., imu] - live[0][..., imu]).max() > 0.1  # the live IMU did move
+    np.testing.assert_array_equal(held[11:][..., imu], live[11:][..., imu])
+    np.testing.assert_array_equal(held[..., JOINT_POS], live[..., JOINT_POS])

@@ -208,3 +208,19 @@ def test_a_higher_stage_puts_the_robot_on_its_top():
     st = high.sample(kin, np.random.default_rng(0), 3)
     for q in st.qpos:
         assert abs(kin.lowest_point(q) - 0.801) < 1e-9  # 1 mm above the 0.8 m stage
+
+
+def test_a_drop_onto_a_slope_starts_0_1_m_above_the_tilted_floor():
+    import dataclasses
+
+    sc = get_scenario("drop")
+    sloped = dataclasses.replace(sc, scene=dataclasses.replace(sc.scene, floor_slope_deg=20.0))
+    kin = Kinematics(sloped.scene)
+    n = np.array(sloped.scene.floor_normal)
+    np.testing.assert_allclose(n, [np.sin(np.radians(20.0)), 0.0, np.cos(np.radians(20.0))])
+    st = sloped.sample(kin, np.random.default_rng(1), 5)
+    for q in st.qpos:
+        assert abs(kin.lowest_point(q, n) - 0.1) < 1e-9
+        # MuJoCo's own collision detection: clear of the slope, and touching it 0.11 m further along -n.
+        assert contacts_with_ground(kin, q) == 0
+        assert contacts_with_ground(kin, q, dz=-0.11 / n[2]) > 0

@@ -49,12 +49,22 @@ class SceneCfg:
     ball_radius_m: float = BALL_RADIUS_M
     ball_mass_kg: float = BALL_MASS_KG
     stage_height_m: float = STAGE_HEIGHT_M
+    floor_slope_deg: float = 0.0
+    """The floor tilted about the world y axis through the origin (downhill towards +x)."""
 
     def __post_init__(self):
         for name in ("ball_radius_m", "ball_mass_kg", "stage_height_m"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ConfigError(SceneCfg, name, f"must be a positive number, got {v}")
+        if not 0.0 <= self.floor_slope_deg < 45.0:
+            raise ConfigError(SceneCfg, "floor_slope_deg", f"must lie in [0, 45) degrees, got {self.floor_slope_deg}")
+
+    @property
+    def floor_normal(self) -> tuple[float, float, float]:
+        """The floor's upward unit normal, world frame."""
+        a = math.radians(self.floor_slope_deg)
+        return (math.sin(a), 0.0, math.cos(a))
 
 
 def _vec(v) -> str:
@@ -135,6 +145,7 @@ def _sensors_xml() -> str:
 def go1_xml(scene: SceneCfg = SceneCfg()) -> str:
     """The full MJCF (robot + scene) as a string."""
     world_geom = f'contype="{WORLD_BIT}" conaffinity="{TRUNK_BIT | LEGS_BIT | BALL_BIT}"'
+    slope = f' euler="0 {math.radians(scene.floor_slope_deg):.6g} 0"' if scene.floor_slope_deg else ""
     stage = ""
     if scene.stage:
         h, s = scene.stage_height_m / 2, STAGE_HALF_SIZE_M
@@ -164,7 +175,7 @@ def go1_xml(scene: SceneCfg = SceneCfg()) -> str:
   </asset>
   <worldbody>
     <light pos="0 0 4" dir="0 0 -1" directional="true"/>
-    <geom name="floor" type="plane" size="0 0 0.05" material="grid" {world_geom}/>
+    <geom name="floor" type="plane" size="0 0 0.05" material="grid"{slope} {world_geom}/>
 {stage}
     <body name="trunk" pos="0 0 0.4">
       <freejoint name="root"/>

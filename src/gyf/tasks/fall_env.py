@@ -17,7 +17,9 @@ from gyf.sim.randomization import RandomizationCfg, apply_randomization
 from gyf.tasks.kinematics import Kinematics
 from gyf.tasks.modes import classify_modes
 from gyf.tasks.observations import (
+    ANG_VEL,
     FOOT_CONTACT_THRESHOLD_N,
+    GRAVITY,
     NoiseCfg,
     ObsHistory,
     add_noise,
@@ -77,6 +79,8 @@ class FallEnv:
         self.initial_q_target = np.zeros((self.n, 12))
         self.ball_launch_step = np.zeros(self.n, dtype=np.int64)
         self.strike = np.ones(self.n, dtype=bool)  # the disturbance reaches this env's start
+        self.handover_step = np.full(self.n, -1, dtype=np.int64)  # when the fall started (-1: not yet)
+        self._imu = np.zeros((self.n, 6))  # the gyro and gravity readings an IMU dropout holds
         self.unstable_resets = 0
         self.disturbance_step = int(round(scenario.working_s / CONTROL_DT_S))
 
@@ -94,6 +98,7 @@ class FallEnv:
         self.strike[ids] = True if st.strike is None else st.strike
         self.step_count[ids] = 0
         self.active[ids] = self.scenario.handover == "start"
+        self.handover_step[ids] = 0 if self.scenario.handover == "start" else -1
         self.ball_touched[ids] = False
         self.ball_launch_step[ids] = 0
         if self.sim.has_ball:  # starts without a strike leave the ball parked
@@ -109,7 +114,17 @@ class FallEnv:
     def _observe(self, ids: np.ndarray) -> np.ndarray:
         s = self.sim
         obs = observation(s.qpos[ids, :19], s.qvel[ids, :18], self.foot_contact[ids], s.last_action[ids])
-        return add_noise(obs, self.cfg.noise, self.rng)
+        obs = add_noise(obs, self.cfg.noise, self.rng)
+        drop = self.cfg.noise.imu_dropout_steps
+        if drop:
+            # From the step after the fall starts, for ``drop`` steps, the IMU repeats its reading then.
+            since = self.step_count[ids] - self.handover_step[ids]
+            frozen = (self.handover_step[ids] >= 0) & (since > 0) & (since <= drop)
+            imu = np.concatenate([obs[:, ANG_VEL], obs[:, GRAVITY]], axis=1)
+            imu = np.where(frozen[:, None], self._imu[ids], imu)
+            self._imu[ids] = imu
+            obs[:, ANG_VEL], obs[:, GRAVITY] = imu[:, :3], imu[:, 3:]
+        return obs
 
     def step(self, cmd: PDCommand) -> EnvStep:
         rec = self.sim.step(cmd.q_target, cmd.kp_scale, cmd.kd_scale)
@@ -122,6 +137,8 @@ class FallEnv:
         self.foot_contact = vec_norm(rec.contact_w[:, -1, self.sim.foot_body_ids]) > FOOT_CONTACT_THRESHOLD_N
         if self.sim.has_ball:
             self._update_ball(rec)
+        started = self.active & (self.handover_step < 0)
+        self.handover_step[started] = self.step_count[started]
         unstable = rec.unstable
         if unstable.any():
             bad = np.flatnonzero(unstable)

@@ -63,22 +63,25 @@ class Kinematics:
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_comPos(self.model, self.data)
 
-    def lowest_point(self, qpos: np.ndarray) -> float:
-        """Lowest z of any robot collision geom at qpos (nq,)."""
+    def lowest_point(self, qpos: np.ndarray, normal: np.ndarray | None = None) -> float:
+        """Lowest z of any robot collision geom at qpos (nq,); with ``normal`` (3,) a unit vector, the
+        lowest height along it instead (the distance from a plane through the origin with that normal)."""
         self._forward(qpos)
         m, d = self.model, self.data
+        n = np.array([0.0, 0.0, 1.0]) if normal is None else np.asarray(normal)
         low = np.inf
         for g in self.robot_geoms:
             size, pos, rot = m.geom_size[g], d.geom_xpos[g], d.geom_xmat[g].reshape(3, 3)
+            axes = n @ rot  # (3,) each geom axis projected on n
             t = int(m.geom_type[g])
             if t == _SPHERE:
-                z = pos[2] - size[0]
+                z = n @ pos - size[0]
             elif t in (_CAPSULE, _CYLINDER):
-                half_axis = abs(rot[2, 2]) * size[1]
-                radial = size[0] * np.sqrt(max(0.0, 1.0 - rot[2, 2] ** 2))
-                z = pos[2] - half_axis - (size[0] if t == _CAPSULE else radial)
+                half_axis = abs(axes[2]) * size[1]
+                radial = size[0] * np.sqrt(max(0.0, 1.0 - axes[2] ** 2))
+                z = n @ pos - half_axis - (size[0] if t == _CAPSULE else radial)
             elif t == _BOX:
-                z = pos[2] - np.abs(rot[2, :]) @ size[:3]
+                z = n @ pos - np.abs(axes) @ size[:3]
             else:
                 raise ValueError(f"no lowest-point rule for geom type {t}")
             low = min(low, z)

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gyf.errors import ConfigError
+from gyf.sim.batch_sim import CONTROL_DT_S
 
 OBS_DIM = 46
 HISTORY = 3
@@ -31,12 +32,26 @@ class NoiseCfg:
     joint_pos_rad: float = 0.01
     joint_vel_rad_s: float = 1.5
     gravity: float = 0.05
+    imu_dropout_s: float = 0.0
+    """An IMU that stops updating when the fall starts (the scenario's handover): the gyro and gravity
+    readings stay at their value then for this long (whole control steps; 0: off)."""
 
     def __post_init__(self):
         for name in ("ang_vel_rad_s", "joint_pos_rad", "joint_vel_rad_s", "gravity"):
             v = getattr(self, name)
             if not (v >= 0.0):
                 raise ConfigError(NoiseCfg, name, f"must be a non-negative half-width, got {v}")
+        steps = self.imu_dropout_s / CONTROL_DT_S
+        if not (self.imu_dropout_s >= 0.0 and abs(steps - round(steps)) < 1e-9):
+            raise ConfigError(
+                NoiseCfg,
+                "imu_dropout_s",
+                f"must be a non-negative multiple of the {CONTROL_DT_S} s control step, got {self.imu_dropout_s}",
+            )
+
+    @property
+    def imu_dropout_steps(self) -> int:
+        return int(round(self.imu_dropout_s / CONTROL_DT_S))
 
 
 def quat_rotate_inverse(quat_wxyz: np.ndarray, v_w: np.ndarray) -> np.ndarray:

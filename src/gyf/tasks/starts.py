@@ -52,10 +52,15 @@ def base_states(model: mujoco.MjModel, k: int, q: np.ndarray, quat: np.ndarray) 
 
 
 def rest_on(kin: Kinematics, st: InitialStates, ground_z: float, clearance: float) -> None:
-    """Shift each robot vertically so its lowest point is ``clearance`` above ``ground_z``."""
+    """Shift each robot vertically so its lowest point is ``clearance`` above ``ground_z`` (a level
+    stage top), or, for ``ground_z`` 0, above the floor, along its normal if the floor is tilted."""
+    normal = np.array(kin.scene.floor_normal) if ground_z == 0.0 and kin.scene.floor_slope_deg else None
     for i in range(len(st.qpos)):
         st.qpos[i, 2] = 0.0
-        st.qpos[i, 2] = ground_z + clearance - kin.lowest_point(st.qpos[i])
+        if normal is None:
+            st.qpos[i, 2] = ground_z + clearance - kin.lowest_point(st.qpos[i])
+        else:
+            st.qpos[i, 2] = (clearance - kin.lowest_point(st.qpos[i], normal)) / normal[2]
 
 
 def ball_launch(
