@@ -24,6 +24,7 @@ from gyf.cli.evaluate import (
     run_model,
     run_render,
     run_reproduce,
+    run_robustness,
     run_suite,
 )
 from gyf.cli.parsing import parse
@@ -61,6 +62,9 @@ def _usage() -> str:
     )
     lines.append(f"  {'':8s} supervised training of the planner: gyf train planner [--data FILE] [--ship] [options]")
     lines.append(f"  {'reproduce':8s} the paper's tables and figures (resumable): gyf reproduce --rollouts N --out DIR")
+    lines.append(
+        f"  {'robustness':8s} where GYF stops beating Damping, one condition at a time (resumable): gyf robustness --out DIR"
+    )
     lines.append("\nRun 'gyf COMMAND --help' for a command's options.")
     return "\n".join(lines)
 
@@ -83,12 +87,17 @@ def main(argv: list[str] | None = None) -> int:
         return 0 if argv else 2
     name, rest = argv[0], argv[1:]
     try:
-        if name not in COMMANDS and name not in ("train", "reproduce"):
+        if name not in COMMANDS and name not in ("train", "reproduce", "robustness"):
             raise UserError(f"unknown command {name!r} (choose from {', '.join(COMMANDS)})")
         if name == "reproduce":
             from gyf.evaluation.report import ReproduceCfg
 
             run_reproduce(parse(name, ReproduceCfg, rest), "gyf reproduce " + shlex.join(rest))
+            return 0
+        if name == "robustness":
+            from gyf.evaluation.robustness import RobustnessCfg
+
+            run_robustness(parse(name, RobustnessCfg, rest))
             return 0
         if name == "train":
             if rest and rest[0] == "planner":

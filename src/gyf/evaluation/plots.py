@@ -76,3 +76,38 @@ def band_figure(
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     return _save(fig, out, title)
+
+
+def sweep_figure(
+    grid: dict[str, dict[str, dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]]],
+    xlabel: str,
+    out: Path,
+    nominal: float | None = None,
+) -> Path:
+    """Rows: metrics (grid's keys, the y labels); columns: scenarios. Each method's mean against the condition
+    with its 95 % band: x (K,), mean (K,), half-width (K,)."""
+    metrics = list(grid)
+    scenarios = list(grid[metrics[0]])
+    fig, axes = plt.subplots(
+        len(metrics), len(scenarios), figsize=(4.2 * len(scenarios), 3.0 * len(metrics)), squeeze=False
+    )
+    for r, metric in enumerate(metrics):
+        for col, sc in enumerate(scenarios):
+            ax = axes[r][col]
+            for label, (x, mean, half) in grid[metric][sc].items():
+                (line,) = ax.plot(x, mean, marker="o", label=label)
+                ax.fill_between(x, mean - half, mean + half, color=line.get_color(), alpha=0.2)
+            if nominal is not None:
+                ax.axvline(nominal, color="0.6", linestyle=":", linewidth=1)
+            if r == 0:
+                ax.set_title(sc)
+            if r == len(metrics) - 1:
+                ax.set_xlabel(xlabel)
+            ax.set_ylabel(metric)
+            ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=8)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+    return out

@@ -10,6 +10,7 @@ loads) is read back, not rerun; after a code change delete ``DIR/cells`` to reru
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,7 +26,7 @@ from gyf.evaluation.report.stats import align_from, ball_gone_substep, mean_std,
 from gyf.evaluation.runner import EvalResult, rollout_progress, run_rollouts
 from gyf.policy_store import shipped_policy_path
 from gyf.robot.go1_model import PHYSICS_DT_S
-from gyf.sim.batch_sim import CONTROL_DT_S, SUBSTEPS, SimCfg
+from gyf.sim.batch_sim import CONTROL_DT_S, SUBSTEPS
 from gyf.tasks.fall_env import EnvCfg
 from gyf.tasks.registry import SHIPPED_POLICIES
 from gyf.tasks.scenarios import Scenario, get_scenario
@@ -110,6 +111,9 @@ class Cell:
     """A Table I cell: its summary must hold the paper protocol's peaks (older caches lack them)."""
     reducers: tuple[str, ...] = ()
     """What it keeps for the figures (``REDUCERS``)."""
+    condition: tuple[str, float] | None = None
+    """A robustness sweep's (axis, value): its own folder and key, and ``env`` instead of the nominal one."""
+    env: EnvCfg | None = None
 
     @property
     def policies(self) -> tuple[str, ...]:
@@ -118,7 +122,8 @@ class Cell:
         return tuple(sorted({*policies_used(self.controller), *(policies_used("standing") if stand_in else ())}))
 
     def dir(self, out: Path) -> Path:
-        return out / "cells" / self.scenario.name / self.controller
+        at = () if self.condition is None else (f"{self.condition[0]}={self.condition[1]:g}",)
+        return out.joinpath("cells", *at, self.scenario.name, self.controller)
 
 
 def plan_cells(cfg: ReproduceCfg, ablation: bool) -> list[Cell]:
@@ -153,6 +158,8 @@ def cell_key(cell: Cell, cfg: ReproduceCfg, hashes: dict[str, str]) -> dict:
     }
     if cell.paper_protocol:
         key["paper_protocol"] = True
+    if cell.condition is not None:
+        key["condition"] = list(cell.condition)
     return key
 
 
@@ -207,7 +214,8 @@ def run_cell(cell: Cell, cfg: ReproduceCfg, files: dict[str, Path], key: dict, p
     d = cell.dir(cfg.out)
     (d / "cell.json").unlink(missing_ok=True)
     before = set(progress.task_ids)
-    env_cfg = EnvCfg(sim=SimCfg(num_envs=cfg.envs, nthread=cfg.threads))
+    env_cfg = cell.env or EnvCfg()
+    env_cfg = dataclasses.replace(env_cfg, sim=dataclasses.replace(env_cfg.sim, num_envs=cfg.envs, nthread=cfg.threads))
     result = run_rollouts(
         cell.controller,
         cell.scenario,
@@ -240,6 +248,12 @@ def run_cells(
             run_cell(cell, cfg, files, key, progress)
             progress.update(overall, advance=cfg.rollouts, description=f"cells {i + 1}/{len(todo)}")
     return len(todo)
+
+
+def summary_at(cfg: ReproduceCfg, controller: str, scenario: str, condition: tuple[str, float]) -> dict:
+    """A sweep cell's summary (``Cell.condition``)."""
+    d = cfg.out / "cells" / f"{condition[0]}={condition[1]:g}" / scenario / controller
+    return json.loads((d / "summary.json").read_text())
 
 
 def summary(cfg: ReproduceCfg, controller: str, scenario: str) -> dict:
