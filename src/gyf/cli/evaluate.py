@@ -211,14 +211,10 @@ def run_reproduce(cfg, command: str) -> None:
 def run_robustness(cfg) -> None:
     """``gyf robustness``: the sweep (gyf/evaluation/robustness.py)."""
     from gyf.evaluation.report import resolve_policies
-    from gyf.evaluation.robustness import plan, robustness
+    from gyf.evaluation.robustness import robustness
 
     if cfg.rollouts <= 0 or cfg.envs <= 0 or cfg.threads <= 0:
         raise UserError("--rollouts, --envs and --threads must be positive")
-    try:
-        plan(cfg)
-    except ValueError as e:
-        raise UserError(f"--axes: {e}") from None
     resolve_policies(cfg.policies)
     check_writable_dir(Path(cfg.out))
     print(f"wrote {robustness(cfg)} with its figures and CSV in {cfg.out}")

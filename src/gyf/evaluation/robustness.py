@@ -17,15 +17,17 @@ from pathlib import Path
 
 import numpy as np
 
+from gyf.errors import ConfigError
 from gyf.evaluation import plots
-from gyf.evaluation.report.cells import Cell, PolicyFiles, ReproduceCfg, resolve_policies, run_cells, summary_at
+from gyf.evaluation.report.cells import Cell, PolicyFiles, ReproduceCfg, resolve_policies, run_cells, summary
 from gyf.evaluation.report.markdown import md_table, write_csv
+from gyf.evaluation.report.paper import METHODS
 from gyf.evaluation.report.stats import clearly_lower
 from gyf.files import sha256_file
 from gyf.tasks.fall_env import EnvCfg
 from gyf.tasks.scenarios import Scenario, get_scenario
 
-METHODS = {"gyf": "GYF", "gyf-damping": "Damping", "standing": "Standing"}
+CONTROLLERS = ("gyf", "gyf-damping", "standing")  # labelled as in the report (``report.paper.METHODS``)
 SCENARIOS = ("drop", "stage", "ball")
 METRICS = (
     ("peak_contact_force_n", "peak contact force [N]"),
@@ -150,19 +152,24 @@ class RobustnessCfg:
     threads: int = 2
     policies: PolicyFiles = field(default_factory=PolicyFiles)
 
+    def __post_init__(self):
+        known = [a.name for a in AXES]
+        unknown = [a for a in self.axes if a not in known]
+        if unknown:
+            raise ConfigError(
+                RobustnessCfg, "axes", f"has an unknown axis {unknown[0]!r} (choose from {', '.join(known)})"
+            )
+
 
 def plan(cfg: RobustnessCfg) -> list[tuple[Axis, Cell]]:
     """Every (axis, cell) of the sweep."""
     known = {a.name: a for a in AXES}
-    unknown = [a for a in cfg.axes if a not in known]
-    if unknown:
-        raise ValueError(f"unknown axis {unknown[0]!r} (choose from {', '.join(known)})")
     out = []
     for axis in (known[a] for a in cfg.axes) if cfg.axes else AXES:
         for v in axis.values:
             for name in axis.scenarios:
                 sc, env = axis.apply(get_scenario(name), EnvCfg(), float(v))
-                for c in METHODS:
+                for c in CONTROLLERS:
                     out.append((axis, Cell(c, sc, condition=(axis.name, float(v)), env=env)))
     return out
 
@@ -194,12 +201,12 @@ def robustness(cfg: RobustnessCfg, show_progress: bool = True) -> Path:
     for axis in dict.fromkeys(a for a, _ in planned):
         grid: dict[str, dict[str, dict]] = {label: {} for _, label in METRICS}
         for name in axis.scenarios:
-            at = {c: [summary_at(rcfg, c, name, (axis.name, float(v))) for v in axis.values] for c in METHODS}
+            at = {c: [summary(rcfg, c, name, (axis.name, float(v))) for v in axis.values] for c in CONTROLLERS}
             for c, stats in at.items():
                 for v, s in zip(axis.values, stats):
                     rows.append([axis.name, v, name, c, *[s[k]["mean"] for k, _ in METRICS], s["unstable_resets"]])
             for key, label in METRICS:
-                grid[label][name] = {METHODS[c]: _curve(axis.values, stats, key) for c, stats in at.items()}
+                grid[label][name] = {METHODS[c][0]: _curve(axis.values, stats, key) for c, stats in at.items()}
             fails = []
             for key, _ in METRICS:
                 points = [

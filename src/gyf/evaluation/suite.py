@@ -10,18 +10,12 @@ from __future__ import annotations
 from pathlib import Path
 
 from gyf.evaluation.report.cells import Cell, ReproduceCfg, resolve_policies, run_cells, summary
-from gyf.evaluation.report.paper import PAPER_TABLE_I
+from gyf.evaluation.report.markdown import stat
+from gyf.evaluation.report.paper import METHODS, METRICS_I, PAPER_TABLE_I
 from gyf.files import sha256_file
 from gyf.tasks.scenarios import get_scenario
 
-_KEYS = ("peak_contact_force_n", "peak_base_jerk_m_s3", "peak_base_net_force_n")
-# Our controller whose paper row is compared: on `drop` the paper's GYF runs its transition
-# controller from the first step (the planner selects it at once), so ours is compared with it.
-PAPER_ROW = {"damping": "damping", "standing": "standing", "gyf": "gyf", "transition": "gyf"}
-
-
-def _cell(stat: dict) -> str:
-    return "-" if stat["mean"] is None else f"{stat['mean']:.0f} ± {stat['std']:.0f}"
+_KEYS = tuple(k for k, _ in METRICS_I)
 
 
 def suite_table(summaries: list[dict]) -> str:
@@ -33,12 +27,12 @@ def suite_table(summaries: list[dict]) -> str:
     for s in summaries:
         f = s["final_mode_fraction"]
         modes = " / ".join(f"{100 * f[k]:.0f}%" for k in ("regular", "reversed", "standing", "none"))
-        paper = PAPER_TABLE_I.get((s["scenario"], PAPER_ROW.get(s["controller"], "")))
+        paper = PAPER_TABLE_I.get((s["scenario"], METHODS.get(s["controller"], ("", None))[1]))
         paper_txt = " / ".join(f"{m:.0f} ± {sd:.0f}" for m, sd in paper) if paper else "-"
         lines.append(
             f"| {s['scenario']} | {s['controller']} | {s['rollouts']} | "
-            + " | ".join(_cell(s[k]) for k in _KEYS)
-            + f" | {_cell(s['peak_base_acc_m_s2'])} | {modes} | {s['unstable_resets']} | {paper_txt} |"
+            + " | ".join(stat(s[k]) for k in _KEYS)
+            + f" | {stat(s['peak_base_acc_m_s2'])} | {modes} | {s['unstable_resets']} | {paper_txt} |"
         )
     return "\n".join(lines) + "\n"
 

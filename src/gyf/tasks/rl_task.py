@@ -17,7 +17,7 @@ import numpy as np
 from gyf.robot.go1_model import PHYSICS_DT_S
 from gyf.sim.batch_sim import CONTROL_DT_S, SimCfg
 from gyf.sim.command import PDCommand
-from gyf.sim.physics import ground_contact_force, kinematic_acc
+from gyf.sim.physics import ground_contact_force, kinematic_acc, paper_contact_force
 from gyf.tasks.actions import NUM_ACTIONS, ActionSpace, joint_target_map
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.modes import MODE_NAMES, Mode, NominalState
@@ -152,13 +152,14 @@ class RLTask:
         stable_mode = env.modes()
         body_mass = sim.body_mass[:, sim.sensed_body_ids]
         acc = rec.body_acc_w
-        net_z = body_mass[:, None, :] * kinematic_acc(acc)[..., 2]
+        acc_z = kinematic_acc(acc)[..., 2]  # (n, S, B) each sensed body's vertical acceleration
+        net_z = body_mass[:, None, :] * acc_z
         prev = np.where(self._fresh[:, None], net_z[:, 0], self._prev_net_force_z)
         # The trunk's kinematic acceleration (n, S, 3), and the substep before it (n, 3): a fresh
         # episode's own first substep, so that it has no jerk (rewards and logged peaks alike).
         base_acc = kinematic_acc(rec.base_acc_w)
         prev_base_acc = self._safety.previous_acc(base_acc)
-        step_acc_z = kinematic_acc(acc)[..., 2].mean(axis=1)  # (n, B): the 20 ms velocity difference
+        step_acc_z = acc_z.mean(axis=1)  # (n, B): the 20 ms velocity difference
         prev_step_acc_z = np.where(self._fresh[:, None], step_acc_z, self._prev_step_acc_z)
         ctx = RewardContext(
             q=sim.qpos[:, 7:19],
@@ -199,9 +200,7 @@ class RLTask:
                 log[f"Term/{name}"] = float(value[stable].mean())
         self._prev_net_force_z = net_z[:, -1]
         self._prev_step_acc_z = step_acc_z
-        self._last_contact_z = np.where(
-            stable, np.abs(rec.contact_w[:, -1, sim.non_foot_body_ids, 2]).sum(axis=-1), 0.0
-        )
+        self._last_contact_z = np.where(stable, paper_contact_force(rec.contact_w, sim.non_foot_body_ids), 0.0)
         self._last_foot_z = np.where(stable[:, None], rec.contact_w[:, -1, sim.foot_body_ids, 2], 0.0)
         self._safety.update(base_acc, ground_contact_force(rec.ground_contact_w), stable)
         self._fresh[:] = False

@@ -122,8 +122,13 @@ class Cell:
         return tuple(sorted({*policies_used(self.controller), *(policies_used("standing") if stand_in else ())}))
 
     def dir(self, out: Path) -> Path:
-        at = () if self.condition is None else (f"{self.condition[0]}={self.condition[1]:g}",)
-        return out.joinpath("cells", *at, self.scenario.name, self.controller)
+        return cell_dir(out, self.controller, self.scenario.name, self.condition)
+
+
+def cell_dir(out: Path, controller: str, scenario: str, condition: tuple[str, float] | None = None) -> Path:
+    """Where a cell lives: ``out/cells[/axis=value]/scenario/controller``."""
+    at = () if condition is None else (f"{condition[0]}={condition[1]:g}",)
+    return out.joinpath("cells", *at, scenario, controller)
 
 
 def plan_cells(cfg: ReproduceCfg, ablation: bool) -> list[Cell]:
@@ -250,14 +255,9 @@ def run_cells(
     return len(todo)
 
 
-def summary_at(cfg: ReproduceCfg, controller: str, scenario: str, condition: tuple[str, float]) -> dict:
-    """A sweep cell's summary (``Cell.condition``)."""
-    d = cfg.out / "cells" / f"{condition[0]}={condition[1]:g}" / scenario / controller
-    return json.loads((d / "summary.json").read_text())
-
-
-def summary(cfg: ReproduceCfg, controller: str, scenario: str) -> dict:
-    return json.loads((cfg.out / "cells" / scenario / controller / "summary.json").read_text())
+def summary(cfg: ReproduceCfg, controller: str, scenario: str, condition: tuple[str, float] | None = None) -> dict:
+    """A finished cell's summary (a sweep's with its ``condition``)."""
+    return json.loads((cell_dir(cfg.out, controller, scenario, condition) / "summary.json").read_text())
 
 
 def reduced(d: Path) -> dict[str, np.ndarray]:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from gyf.evaluation import plots
-from gyf.evaluation.report.cells import ReproduceCfg, reduced, summary
+from gyf.evaluation.report.cells import ReproduceCfg, cell_dir, reduced, summary
 from gyf.evaluation.report.markdown import MODES_HEAD, md_table, modes, stat, write_csv
 from gyf.evaluation.report.paper import ABLATION_WINDOW_S, BALL3, METHODS
 from gyf.evaluation.report.stats import clearly_lower
@@ -40,7 +40,7 @@ def _curves(
 def contact_torque(cfg: ReproduceCfg, methods: tuple[str, ...]) -> str:
     contact, torque, rows = {}, {}, []
     for c in methods:
-        r, label = reduced(cfg.out / "cells" / BALL3 / c), METHODS[c][0]
+        r, label = reduced(cell_dir(cfg.out, c, BALL3)), METHODS[c][0]
         contact[c] = r["launch_contact_mean"], r["launch_contact_std"]
         torque[c] = r["launch_torque_mean"], r["launch_torque_std"]
         summ = summary(cfg, c, BALL3)
@@ -94,7 +94,7 @@ def ablation(cfg: ReproduceCfg, notes: list[str]) -> tuple[str, list[str]]:
     length = int(round(ABLATION_WINDOW_S / PHYSICS_DT_S))
     contact, torque, rows, peaks, curve_peaks = {}, {}, [], {}, {}
     for c in ("gyf", "gyf-noball"):
-        r, label = reduced(cfg.out / "cells" / BALL3 / c), METHODS[c][0]
+        r, label = reduced(cell_dir(cfg.out, c, BALL3)), METHODS[c][0]
         contact[c] = r["after_contact_mean"], r["after_contact_std"]
         torque[c] = r["after_torque_mean"], r["after_torque_std"]
         peaks[c] = {

@@ -48,6 +48,9 @@ METHODS = {
     "damping": ("Damping from the handover", "damping"),
     "gyf-noball": ("GYF w/o transition", None),
     "gyf-damping-kd40": ("Damping, Kd 40 (code)", "damping"),
+    # On `drop` the paper's GYF runs its transition controller from the first step (the planner
+    # selects it at once), so the transition controller alone is compared with its GYF row.
+    "transition": ("Transition controller", "gyf"),
 }
 TABLE_I_EXTRA = ("gyf-damping-kd40",)  # Table I rows only: the official code's Damping (Kp 0, Kd 40)
 # Table I's scenarios; the official code's near-upright falls are compared with the paper's drop row.

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from gyf.evaluation import plots
-from gyf.evaluation.report.cells import ReproduceCfg, reduced, summary
+from gyf.evaluation.report.cells import ReproduceCfg, cell_dir, reduced, summary
 from gyf.evaluation.report.markdown import MODES_HEAD, md_table, modes, write_csv
 from gyf.evaluation.report.paper import METHODS, PHASE_CONTROLLERS
 from gyf.evaluation.report.stats import THIGH_JOINTS
@@ -40,7 +40,7 @@ def phase_plane(cfg: ReproduceCfg) -> str:
         label = METHODS[c][0]
         panels[label] = {}
         for start, (name, _) in PHASE_STARTS.items():
-            curve = reduced(cfg.out / "cells" / name / c)["phase"]  # (T, 2)
+            curve = reduced(cell_dir(cfg.out, c, name))["phase"]  # (T, 2)
             panels[label][start] = curve
             t = np.arange(len(curve)) * CONTROL_DT_S
             csv_rows += [[c, start, f"{ti:.2f}", f"{x:.4f}", f"{y:.4f}"] for ti, (x, y) in zip(t, curve)]
