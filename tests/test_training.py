@@ -35,7 +35,7 @@ from gyf.tasks.scenarios import get_scenario
 from gyf.tasks.standing import StandingTask, StandingTaskCfg
 from gyf.tasks.starts import sample_near_standing
 from gyf.tasks.transition import TransitionTask, TransitionTaskCfg
-from gyf.training.config import TRAIN_CFGS, TrainCfg
+from gyf.training.config import TRAIN_CFGS, PPOCfg, TrainCfg, effective_ppo
 from gyf.training.trainer import build, init_weights, train
 from gyf_cli import run_gyf
 
@@ -74,6 +74,18 @@ def test_onnx_export_matches_torch(trained, tmp_path):
     _, report = trained
     r = export_onnx(report.checkpoint, tmp_path / "p.onnx", samples=64)
     assert r.max_abs_diff_rad < 1e-5
+
+
+@pytest.mark.parametrize(("asked", "native", "runs"), [(True, True, True), (True, False, False), (False, True, False)])
+def test_bf16_autocast_runs_only_where_the_cpu_has_bf16_units(asked, native, runs):
+    # Emulated bf16 made a PPO update ~80x slower than fp32 on an AVX2-only CPU.
+    assert effective_ppo(PPOCfg(use_mixed_precision=asked), native).use_mixed_precision is runs
+
+
+def test_training_records_the_precision_it_ran_in(trained):
+    log_dir, _ = trained
+    ran = json.loads((log_dir / "config.json").read_text())["ppo"]["use_mixed_precision"]
+    assert ran is torch.ops.mkldnn._is_mkldnn_bf16_supported()
 
 
 def test_zero_action_holds_the_regular_pose_and_large_ones_reach_the_limits():

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass, field, make_dataclass
+from dataclasses import asdict, dataclass, field, make_dataclass, replace
 from pathlib import Path
 
 from gyf.tasks.registry import TASKS, TaskSpec
@@ -28,7 +28,8 @@ class PPOCfg:
     schedule: str = "adaptive"
     desired_kl: float = 0.01
     use_mixed_precision: bool = True
-    """bf16 autocast in the update: runs on the CPU's AMX/AVX-512 units, ~4x faster than fp32 here."""
+    """bf16 autocast in collection and update, where the CPU computes bf16 natively (AVX-512 BF16, AMX):
+    ~4x faster than fp32 there. Elsewhere torch emulates bf16 ~80x slower, so fp32 runs (``effective_ppo``)."""
 
 
 @dataclass(frozen=True)
@@ -85,6 +86,11 @@ TRAIN_CFGS: dict[str, type[TrainCfg]] = {name: _train_cfg_type(name, spec) for n
 def cfg_to_dict(cfg) -> dict:
     """A (nested) config dataclass as JSON-ready values, for checkpoints and logs."""
     return json.loads(json.dumps(asdict(cfg), default=str))
+
+
+def effective_ppo(ppo: PPOCfg, native_bf16: bool) -> PPOCfg:
+    """``ppo`` with bf16 autocast kept only where the CPU runs bf16 natively."""
+    return replace(ppo, use_mixed_precision=ppo.use_mixed_precision and native_bf16)
 
 
 def rsl_rl_cfg(cfg: TrainCfg) -> dict:

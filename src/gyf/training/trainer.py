@@ -15,7 +15,7 @@ import json
 import signal
 import time
 from collections import defaultdict
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -29,7 +29,7 @@ from gyf.policy_store import read_torch_file
 from gyf.tasks.actions import NUM_ACTIONS, action_space_affine
 from gyf.tasks.registry import task_for
 from gyf.tasks.rl_task import RLTask
-from gyf.training.config import TrainCfg, cfg_to_dict, rsl_rl_cfg
+from gyf.training.config import TrainCfg, cfg_to_dict, effective_ppo, rsl_rl_cfg
 from gyf.training.vec_env import GyfVecEnv
 
 CHECKPOINT_LATEST = "model_latest.pt"
@@ -110,6 +110,7 @@ def init_weights(alg: PPO, path: Path, init_std: float | None, action_space: str
 
 
 def train(cfg: TrainCfg, show_progress: bool = True) -> TrainReport:
+    cfg = replace(cfg, ppo=effective_ppo(cfg.ppo, torch.ops.mkldnn._is_mkldnn_bf16_supported()))
     log_dir = Path(cfg.log_dir)
     log_dir.mkdir(parents=True, exist_ok=True)
     start_it, env_steps, wall_before = 0, 0, 0.0
@@ -159,7 +160,7 @@ def train(cfg: TrainCfg, show_progress: bool = True) -> TrainReport:
             rewards = []
             with torch.inference_mode():
                 for _ in range(cfg.num_steps_per_env):
-                    # bf16 inference as in the update (2.4x faster on this CPU's AMX units)
+                    # bf16 inference as in the update, where the CPU has bf16 units (2.4x faster on AMX)
                     with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.ppo.use_mixed_precision):
                         actions = alg.act(obs)
                     obs, reward, done, extras = env.step(actions)
