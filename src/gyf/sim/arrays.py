@@ -1,10 +1,59 @@
-"""Small array helpers for the hot paths (numpy's generic norm is slow on small trailing axes)."""
+"""Array helpers for the hot paths, in the namespace the simulation's state lives in.
+
+The CPU backend's state is numpy (float64), and for numpy arrays every function here and in the
+tasks runs plain numpy, bit for bit. The MJX backends can keep their state on the device as torch
+tensors (float32): array-api-compat's torch namespace gives the same functions there, so rewards,
+observations and modes never leave the device.
+"""
 
 from __future__ import annotations
 
+import array_api_compat
 import numpy as np
 
 
+def xp_of(*arrays):
+    """The array namespace of ``arrays``: numpy itself for numpy arrays, array-api-compat's for torch."""
+    if all(isinstance(a, np.ndarray | np.generic | float | int | bool) for a in arrays):
+        return np
+    return array_api_compat.array_namespace(*arrays)
+
+
+def device_of(x):
+    """The device of ``x`` ("cpu" for numpy)."""
+    return array_api_compat.device(x)
+
+
+def like(value, ref):
+    """``value`` (a numpy constant or number) as an array in ``ref``'s namespace and on its device,
+    floats in ``ref``'s float dtype. Unchanged for a numpy ``ref``, so numpy code keeps its numbers."""
+    if isinstance(ref, np.ndarray):
+        return value
+    xp = xp_of(ref)
+    value = np.asarray(value)
+    dtype = ref.dtype if value.dtype.kind == "f" else None
+    return xp.asarray(value, dtype=dtype, device=device_of(ref))
+
+
+def zeros_like_ns(shape, ref, dtype=None):
+    """Zeros of ``shape`` in ``ref``'s namespace, device and (by default) dtype."""
+    xp = xp_of(ref)
+    return xp.zeros(shape, dtype=ref.dtype if dtype is None else dtype, device=device_of(ref))
+
+
+def copy(x):
+    """A copy of ``x`` in its own namespace."""
+    return xp_of(x).asarray(x, copy=True)
+
+
+def to_numpy(x) -> np.ndarray:
+    """``x`` as a host numpy array (a no-op for numpy); the boundary to host-only code."""
+    if isinstance(x, np.ndarray):
+        return x
+    return np.asarray(x.detach().cpu() if hasattr(x, "detach") else x)
+
+
 def vec_norm(x: np.ndarray) -> np.ndarray:
-    """Euclidean norm over the last axis, (..., k) -> (...)."""
-    return np.sqrt(np.einsum("...i,...i->...", x, x))
+    """Euclidean norm over the last axis, (..., k) -> (...) (numpy's generic norm is slow on small axes)."""
+    xp = xp_of(x)
+    return xp.sqrt(xp.einsum("...i,...i->...", x, x))

@@ -14,6 +14,8 @@ from enum import IntEnum
 
 import numpy as np
 
+from gyf.sim.arrays import device_of, xp_of
+
 PI = np.pi
 
 
@@ -127,23 +129,24 @@ def classify_modes(
     A flat mode needs all four feet on the ground carrying the trunk (not lying on it)
     and the robot settled; standing needs both hind feet down, front feet up.
     """
-    settled = (np.linalg.norm(lin_vel_w, axis=1) < th.max_lin_speed_m_s) & (
-        np.linalg.norm(ang_vel_b, axis=1) < th.max_ang_speed_rad_s
+    xp = xp_of(height_m)
+    settled = (xp.linalg.vector_norm(lin_vel_w, axis=1) < th.max_lin_speed_m_s) & (
+        xp.linalg.vector_norm(ang_vel_b, axis=1) < th.max_ang_speed_rad_s
     )
     four_feet = foot_contact.all(axis=1)
     gz = gravity_b[:, 2]
-    out = np.full(height_m.shape, Mode.NONE, dtype=np.int64)
+    out = xp.full(height_m.shape, int(Mode.NONE), dtype=xp.int64, device=device_of(height_m))
     regular = settled & four_feet & (gz < -th.gz_flat) & (height_m > th.min_height_frac * REGULAR.height_m)
     reversed_ = settled & four_feet & (gz > th.gz_flat) & (height_m > th.min_height_frac * REVERSED.height_m)
     standing = (
         settled
         & foot_contact[:, 2:].all(axis=1)
         & ~foot_contact[:, :2].any(axis=1)
-        & (np.abs(gz) < th.gz_upright)
+        & (xp.abs(gz) < th.gz_upright)
         & (gravity_b[:, 0] < -th.gx_nose_up)
         & (height_m > th.min_height_frac * STANDING.height_m)
     )
-    out[regular] = Mode.REGULAR
-    out[reversed_] = Mode.REVERSED
-    out[standing] = Mode.STANDING
+    out[regular] = int(Mode.REGULAR)
+    out[reversed_] = int(Mode.REVERSED)
+    out[standing] = int(Mode.STANDING)
     return out

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gyf.errors import ConfigError
+from gyf.sim.arrays import copy, device_of, like, xp_of, zeros_like_ns
 from gyf.sim.batch_sim import CONTROL_DT_S
 
 OBS_DIM = 46
@@ -56,23 +57,23 @@ class NoiseCfg:
 
 def quat_rotate_inverse(quat_wxyz: np.ndarray, v_w: np.ndarray) -> np.ndarray:
     """World vectors v_w (n, 3) expressed in the body frames of quat_wxyz (n, 4)."""
+    xp = xp_of(quat_wxyz)
     w = quat_wxyz[:, :1]
     u = quat_wxyz[:, 1:]
-    t = 2.0 * np.cross(u, v_w)
-    return v_w - w * t + np.cross(u, t)
+    t = 2.0 * xp.linalg.cross(u, v_w)
+    return v_w - w * t + xp.linalg.cross(u, t)
 
 
 def projected_gravity(quat_wxyz: np.ndarray) -> np.ndarray:
     """Unit gravity direction in the body frame, (n, 3); (0, 0, -1) when level."""
-    down = np.zeros((quat_wxyz.shape[0], 3))
+    down = zeros_like_ns((quat_wxyz.shape[0], 3), quat_wxyz)
     down[:, 2] = -1.0
     return quat_rotate_inverse(quat_wxyz, down)
 
 
 def observation(qpos: np.ndarray, qvel: np.ndarray, foot_contact: np.ndarray, last_action: np.ndarray) -> np.ndarray:
     """o_k, (n, 46), from robot qpos (n, 19), qvel (n, 18), foot_contact (n, 4), last_action (n, 12)."""
-    n = qpos.shape[0]
-    obs = np.empty((n, OBS_DIM))
+    obs = xp_of(qpos).empty((qpos.shape[0], OBS_DIM), dtype=qpos.dtype, device=device_of(qpos))
     obs[:, ANG_VEL] = qvel[:, 3:6]  # free-joint angular velocity is already in the body frame
     obs[:, JOINT_POS] = qpos[:, 7:19]
     obs[:, JOINT_VEL] = qvel[:, 6:18]
@@ -82,8 +83,10 @@ def observation(qpos: np.ndarray, qvel: np.ndarray, foot_contact: np.ndarray, la
     return obs
 
 
-def add_noise(obs: np.ndarray, cfg: NoiseCfg, rng: np.random.Generator) -> np.ndarray:
-    """o_k plus uniform noise on the sensed parts (contacts and last action are exact)."""
+def add_noise(obs: np.ndarray, cfg: NoiseCfg, rng) -> np.ndarray:
+    """o_k plus uniform noise on the sensed parts (contacts and last action are exact).
+
+    rng: a numpy Generator for numpy observations, a torch Generator on their device for tensors."""
     if not cfg.enabled:
         return obs
     scale = np.zeros(OBS_DIM)
@@ -91,23 +94,33 @@ def add_noise(obs: np.ndarray, cfg: NoiseCfg, rng: np.random.Generator) -> np.nd
     scale[JOINT_POS] = cfg.joint_pos_rad
     scale[JOINT_VEL] = cfg.joint_vel_rad_s
     scale[GRAVITY] = cfg.gravity
-    return obs + rng.uniform(-1.0, 1.0, obs.shape) * scale
+    return obs + uniform(rng, -1.0, 1.0, obs.shape, obs) * like(scale, obs)
+
+
+def uniform(rng, low: float, high: float, shape: tuple[int, ...], ref) -> np.ndarray:
+    """U(low, high) draws of ``shape`` from ``rng``, in ``ref``'s namespace, dtype and device."""
+    if isinstance(rng, np.random.Generator):
+        return rng.uniform(low, high, shape)
+    import torch  # a torch Generator draws on its own device
+
+    return low + (high - low) * torch.rand(shape, generator=rng, dtype=ref.dtype, device=ref.device)
 
 
 class ObsHistory:
     """[o_{k-2}, o_{k-1}, o_k] per environment, (n, 138), oldest first."""
 
-    def __init__(self, num_envs: int):
-        self.buf = np.zeros((num_envs, HISTORY, OBS_DIM))
+    def __init__(self, num_envs: int, ref=None):
+        """ref: an array whose namespace, dtype and device the buffer takes (default numpy float64)."""
+        self.buf = zeros_like_ns((num_envs, HISTORY, OBS_DIM), np.zeros(0) if ref is None else ref)
 
     def reset(self, ids: np.ndarray, obs: np.ndarray) -> None:
         """Fill the history of ``ids`` with their first observation (k, 46)."""
         self.buf[ids] = obs[:, None, :]
 
     def push(self, obs: np.ndarray) -> np.ndarray:
-        self.buf[:, :-1] = self.buf[:, 1:]
+        self.buf[:, :-1] = copy(self.buf[:, 1:])  # torch refuses an overlapping in-place copy
         self.buf[:, -1] = obs
         return self.flat()
 
     def flat(self) -> np.ndarray:
-        return self.buf.reshape(self.buf.shape[0], OBS_HISTORY_DIM).copy()
+        return copy(self.buf.reshape(self.buf.shape[0], OBS_HISTORY_DIM))

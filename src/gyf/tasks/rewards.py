@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gyf.robot import go1_constants as c
-from gyf.sim.arrays import vec_norm
+from gyf.sim.arrays import like, vec_norm, xp_of
 from gyf.sim.physics import jerk_magnitude, kinematic_acc
 
 
@@ -80,7 +80,7 @@ def transition_joint_distance(ctx: RewardContext) -> np.ndarray:
 
 def transition_height_distance(ctx: RewardContext) -> np.ndarray:
     """|h - h_m| (m)."""
-    return np.abs(ctx.height_m - ctx.target_height_m)
+    return xp_of(ctx.height_m).abs(ctx.height_m - ctx.target_height_m)
 
 
 def transition_gravity_distance(ctx: RewardContext) -> np.ndarray:
@@ -93,7 +93,8 @@ def transition_gravity_angle(ctx: RewardContext) -> np.ndarray:
     cos = (ctx.gravity_b * ctx.target_gravity_b).sum(axis=-1) / (
         vec_norm(ctx.gravity_b) * vec_norm(ctx.target_gravity_b)
     )
-    return np.arccos(np.clip(cos, -1.0, 1.0))
+    xp = xp_of(cos)
+    return xp.acos(xp.clip(cos, -1.0, 1.0))
 
 
 # --- safety: vertical impacts on the rigid bodies except the feet ---------------------
@@ -101,19 +102,19 @@ def transition_gravity_angle(ctx: RewardContext) -> np.ndarray:
 
 def safety_contact_force_z(ctx: RewardContext) -> np.ndarray:
     """Mean over substeps of sum_b |F_contact,z| on the non-foot bodies (N)."""
-    return np.abs(ctx.contact_w[:, :, ctx.non_foot_body_ids, 2]).sum(axis=-1).mean(axis=1)
+    return xp_of(ctx.contact_w).abs(ctx.contact_w[:, :, ctx.non_foot_body_ids, 2]).sum(axis=-1).mean(axis=1)
 
 
 def safety_net_force_z(ctx: RewardContext) -> np.ndarray:
     """Mean over substeps of sum_b |m_b a_b,z| on the non-foot bodies (N)."""
-    return np.abs(ctx.net_force_z()).sum(axis=-1).mean(axis=1)
+    return xp_of(ctx.body_acc_w).abs(ctx.net_force_z()).sum(axis=-1).mean(axis=1)
 
 
 def safety_yank_z(ctx: RewardContext) -> np.ndarray:
     """Mean over substeps of sum_b |d(m_b a_b,z)/dt|, the vertical yank (N/s)."""
-    f = ctx.net_force_z()
-    full = np.concatenate([ctx.prev_net_force_z[:, None], f], axis=1)
-    return (np.abs(np.diff(full, axis=1)) / ctx.physics_dt_s).sum(axis=-1).mean(axis=1)
+    xp = xp_of(ctx.body_acc_w)
+    full = xp.concat([ctx.prev_net_force_z[:, None], ctx.net_force_z()], axis=1)
+    return (xp.abs(xp.diff(full, axis=1)) / ctx.physics_dt_s).sum(axis=-1).mean(axis=1)
 
 
 def safety_ground_contact(ctx: RewardContext) -> np.ndarray:
@@ -124,18 +125,18 @@ def safety_ground_contact(ctx: RewardContext) -> np.ndarray:
 
 def safety_ground_contact_peak(ctx: RewardContext) -> np.ndarray:
     """Max over substeps of sum_b |F_ground,b| on the non-foot bodies (N): the metric's own peak."""
-    return vec_norm(ctx.ground_contact_w).sum(axis=-1).max(axis=1)
+    return xp_of(ctx.ground_contact_w).max(vec_norm(ctx.ground_contact_w).sum(axis=-1), axis=1)
 
 
 def safety_base_acc(ctx: RewardContext) -> np.ndarray:
     """Peak over substeps of the trunk's |a| (m/s²): the evaluation's net force over the trunk mass."""
-    return vec_norm(kinematic_acc(ctx.body_acc_w[:, :, 0])).max(axis=1)
+    return xp_of(ctx.body_acc_w).max(vec_norm(kinematic_acc(ctx.body_acc_w[:, :, 0])), axis=1)
 
 
 def safety_base_jerk(ctx: RewardContext) -> np.ndarray:
     """Peak over substeps of the trunk's |da/dt| (m/s³): the evaluation's jerk."""
     acc = kinematic_acc(ctx.body_acc_w[:, :, 0])
-    return jerk_magnitude(acc, ctx.prev_base_acc_w, ctx.physics_dt_s).max(axis=1)
+    return xp_of(acc).max(jerk_magnitude(acc, ctx.prev_base_acc_w, ctx.physics_dt_s), axis=1)
 
 
 # --- smooth: effort and action rate --------------------------------------------------
@@ -156,7 +157,9 @@ def smooth_action_rate(ctx: RewardContext) -> np.ndarray:
 
 def stable_mode_bonus(ctx: RewardContext) -> np.ndarray:
     """1 where the robot is settled in one of the task's goal modes (the evaluation's classifier)."""
-    return np.isin(ctx.mode, ctx.goal_modes).astype(float)
+    xp = xp_of(ctx.mode)
+    goal = xp.any(ctx.mode[:, None] == like(np.array(ctx.goal_modes), ctx.mode), axis=1)
+    return xp.astype(goal, ctx.height_m.dtype)
 
 
 # --- balance: the working policy on its hind feet ------------------------------------
@@ -172,8 +175,9 @@ STANDING_HEIGHT_SCALE_M = 0.1  # the regular mode's 0.18 m shortfall scores exp(
 
 def standing_height(ctx: RewardContext) -> np.ndarray:
     """exp(-(h_m - min(h, h_m)) / 0.1 m) in (0, 1]: 1 at or above the target trunk height."""
-    shortfall = ctx.target_height_m - np.minimum(ctx.height_m, ctx.target_height_m)
-    return np.exp(-shortfall / STANDING_HEIGHT_SCALE_M)
+    xp = xp_of(ctx.height_m)
+    shortfall = ctx.target_height_m - xp.minimum(ctx.height_m, ctx.target_height_m)
+    return xp.exp(-shortfall / STANDING_HEIGHT_SCALE_M)
 
 
 def balance_angular_velocity(ctx: RewardContext) -> np.ndarray:
@@ -183,12 +187,12 @@ def balance_angular_velocity(ctx: RewardContext) -> np.ndarray:
 
 def balance_front_feet_contact(ctx: RewardContext) -> np.ndarray:
     """Number of front feet touching the ground (0-2)."""
-    return ctx.foot_contact[:, :2].sum(axis=-1).astype(float)
+    return xp_of(ctx.height_m).astype(ctx.foot_contact[:, :2].sum(axis=-1), ctx.height_m.dtype)
 
 
 def balance_hind_feet_air(ctx: RewardContext) -> np.ndarray:
     """Number of hind feet off the ground (0-2): hopping instead of standing."""
-    return 2.0 - ctx.foot_contact[:, 2:].sum(axis=-1).astype(float)
+    return 2.0 - xp_of(ctx.height_m).astype(ctx.foot_contact[:, 2:].sum(axis=-1), ctx.height_m.dtype)
 
 
 # --- the official code's transition reward (sheet 3): bounded kernels, squared impacts -------
@@ -200,7 +204,8 @@ CODE_SOFT_LIMIT_FRACTION = 0.975
 
 
 def _flat(ctx: RewardContext) -> np.ndarray:
-    return (np.abs(ctx.gravity_b[:, 2]) > CODE_FLAT_GZ).astype(float)
+    xp = xp_of(ctx.gravity_b)
+    return xp.astype(xp.abs(ctx.gravity_b[:, 2]) > CODE_FLAT_GZ, ctx.gravity_b.dtype)
 
 
 def code_orientation(ctx: RewardContext) -> np.ndarray:
@@ -211,18 +216,18 @@ def code_orientation(ctx: RewardContext) -> np.ndarray:
 def code_height(ctx: RewardContext) -> np.ndarray:
     """1 - clip(((h_m - h) / h_m)², 0, 1) where |g_z| > 0.6, else 0."""
     rel = (ctx.target_height_m - ctx.height_m) / ctx.target_height_m
-    return _flat(ctx) * (1.0 - np.clip(rel**2, 0.0, 1.0))
+    return _flat(ctx) * (1.0 - xp_of(rel).clip(rel**2, 0.0, 1.0))
 
 
 def code_joint_pose(ctx: RewardContext) -> np.ndarray:
     """1 - clip(||q - q_m||² / 20, 0, 1) where |g_z| > 0.6 (q_m the mode the trunk faces), else 0."""
     d2 = ((ctx.q - ctx.target_q) ** 2).sum(axis=-1)
-    return _flat(ctx) * (1.0 - np.clip(d2 / CODE_POSE_SCALE_RAD2, 0.0, 1.0))
+    return _flat(ctx) * (1.0 - xp_of(d2).clip(d2 / CODE_POSE_SCALE_RAD2, 0.0, 1.0))
 
 
 def code_foot_height(ctx: RewardContext) -> np.ndarray:
     """exp(-10 sum_f z_f²) where |g_z| > 0.6, else 0: feet, not links, on the ground."""
-    return _flat(ctx) * np.exp(-CODE_FOOT_HEIGHT_SCALE * (ctx.foot_height_m**2).sum(axis=-1))
+    return _flat(ctx) * xp_of(ctx.q).exp(-CODE_FOOT_HEIGHT_SCALE * (ctx.foot_height_m**2).sum(axis=-1))
 
 
 def code_collision(ctx: RewardContext) -> np.ndarray:
@@ -242,9 +247,10 @@ def code_yank(ctx: RewardContext) -> np.ndarray:
 
 def code_joint_limits(ctx: RewardContext) -> np.ndarray:
     """sum_j of how far q_j lies beyond 97.5 % of its range about the midpoint (rad)."""
-    mid = (c.JOINT_LOWER_RAD + c.JOINT_UPPER_RAD) / 2
-    half = CODE_SOFT_LIMIT_FRACTION * (c.JOINT_UPPER_RAD - c.JOINT_LOWER_RAD) / 2
-    return (np.maximum(0.0, mid - half - ctx.q) + np.maximum(0.0, ctx.q - mid - half)).sum(axis=-1)
+    xp = xp_of(ctx.q)
+    mid = like((c.JOINT_LOWER_RAD + c.JOINT_UPPER_RAD) / 2, ctx.q)
+    half = like(CODE_SOFT_LIMIT_FRACTION * (c.JOINT_UPPER_RAD - c.JOINT_LOWER_RAD) / 2, ctx.q)
+    return (xp.maximum(0.0, mid - half - ctx.q) + xp.maximum(0.0, ctx.q - mid - half)).sum(axis=-1)
 
 
 TERMS = {

@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from gyf.robot.go1_model import PHYSICS_DT_S
-from gyf.sim.arrays import vec_norm
+from gyf.sim.arrays import copy, device_of, vec_norm, xp_of, zeros_like_ns
 from gyf.sim.physics import CODE_TRUNK_MASS_KG, jerk_magnitude
 
 METRIC_KEYS = ("peak_contact_force_n", "peak_base_jerk_m_s3", "peak_base_net_force_n", "peak_base_acc_m_s2")
@@ -34,14 +34,17 @@ class SafetyPeaks:
     the feet have touched.
     """
 
-    def __init__(self, num_envs: int, dt_s: float = PHYSICS_DT_S):
+    def __init__(self, num_envs: int, dt_s: float = PHYSICS_DT_S, ref=None):
+        """ref: an array whose namespace, float dtype and device the peaks take (default numpy float64)."""
+        ref = np.zeros(0) if ref is None else ref
+        xp = xp_of(ref)
         self.dt_s = dt_s
-        self.peak_contact = np.zeros(num_envs)
-        self.peak_jerk = np.zeros(num_envs)
-        self.peak_acc = np.zeros(num_envs)
-        self.peak_body = np.full(num_envs, -1, dtype=np.int64)
-        self._prev_acc = np.zeros((num_envs, 3))
-        self._fresh = np.ones(num_envs, dtype=bool)
+        self.peak_contact = zeros_like_ns(num_envs, ref)
+        self.peak_jerk = zeros_like_ns(num_envs, ref)
+        self.peak_acc = zeros_like_ns(num_envs, ref)
+        self.peak_body = xp.full(num_envs, -1, dtype=xp.int64, device=device_of(ref))
+        self._prev_acc = zeros_like_ns((num_envs, 3), ref)
+        self._fresh = xp.ones(num_envs, dtype=xp.bool, device=device_of(ref))
 
     def reset(self, ids: np.ndarray) -> None:
         self.peak_contact[ids] = 0.0
@@ -52,7 +55,7 @@ class SafetyPeaks:
 
     def previous_acc(self, acc_w: np.ndarray) -> np.ndarray:
         """(n, 3) the acceleration before this step's first substep: its own for a fresh environment."""
-        return np.where(self._fresh[:, None], acc_w[:, 0], self._prev_acc)
+        return xp_of(acc_w).where(self._fresh[:, None], acc_w[:, 0], self._prev_acc)
 
     def update(
         self,
@@ -67,27 +70,28 @@ class SafetyPeaks:
         jerk's predecessor advances for every environment. body_contact_n (n, S, B): the same
         force per body, to record which body bears the peak.
         """
-        jerk = jerk_magnitude(acc_w, self.previous_acc(acc_w), self.dt_s).max(axis=1)
-        self._prev_acc = acc_w[:, -1].copy()
+        xp = xp_of(acc_w)
+        jerk = xp.max(jerk_magnitude(acc_w, self.previous_acc(acc_w), self.dt_s), axis=1)
+        self._prev_acc = copy(acc_w[:, -1])
         self._fresh[:] = False
         if active is None:
-            active = np.ones(len(acc_w), dtype=bool)
-        self.peak_jerk = np.where(active, np.maximum(self.peak_jerk, jerk), self.peak_jerk)
-        self.peak_acc = np.where(active, np.maximum(self.peak_acc, vec_norm(acc_w).max(axis=1)), self.peak_acc)
-        step_peak = contact_n.max(axis=1)
+            active = xp.ones(acc_w.shape[0], dtype=xp.bool, device=device_of(acc_w))
+        self.peak_jerk = xp.where(active, xp.maximum(self.peak_jerk, jerk), self.peak_jerk)
+        self.peak_acc = xp.where(active, xp.maximum(self.peak_acc, xp.max(vec_norm(acc_w), axis=1)), self.peak_acc)
+        step_peak = xp.max(contact_n, axis=1)
         if body_contact_n is not None:
-            at = contact_n.argmax(axis=1)
-            top = body_contact_n[np.arange(len(at)), at].argmax(axis=1)
-            self.peak_body = np.where(active & (step_peak > self.peak_contact), top, self.peak_body)
-        self.peak_contact = np.where(active, np.maximum(self.peak_contact, step_peak), self.peak_contact)
+            at = xp.argmax(contact_n, axis=1)
+            top = xp.argmax(body_contact_n[xp.arange(at.shape[0], device=device_of(at)), at], axis=1)
+            self.peak_body = xp.where(active & (step_peak > self.peak_contact), top, self.peak_body)
+        self.peak_contact = xp.where(active, xp.maximum(self.peak_contact, step_peak), self.peak_contact)
 
     def result(self, trunk_mass_kg: np.ndarray) -> dict[str, np.ndarray]:
         """Peaks (n,) by metric key; net force with each environment's trunk mass (n,)."""
         return {
-            "peak_contact_force_n": self.peak_contact.copy(),
-            "peak_base_jerk_m_s3": self.peak_jerk.copy(),
+            "peak_contact_force_n": copy(self.peak_contact),
+            "peak_base_jerk_m_s3": copy(self.peak_jerk),
             "peak_base_net_force_n": self.peak_acc * trunk_mass_kg,
-            "peak_base_acc_m_s2": self.peak_acc.copy(),
+            "peak_base_acc_m_s2": copy(self.peak_acc),
         }
 
 
