@@ -147,7 +147,9 @@ def test_one_ppo_iteration_on_each_mjx_backend(backend, tmp_path):
     assert p.returncode == 0, p.stderr[-2000:]
     assert f"1 iterations, {4 * WORLDS} env steps" in p.stdout
     assert (tmp_path / "model_latest.pt").is_file()
-    assert json.loads((tmp_path / "config.json").read_text())["task"]["env"]["sim"]["backend"] == backend
+    sim = json.loads((tmp_path / "config.json").read_text())["task"]["env"]["sim"]
+    assert sim["backend"] == backend
+    assert sim["resident"] is (backend == "mjx-warp")  # MuJoCo Warp trains with its state on the device
 
 
 @pytest.mark.slow
@@ -188,3 +190,36 @@ def test_contact_records_match_the_cpu_backend_vector_for_vector(backend):
     assert (ref.ground_contact_w[:, :, 0, 2] < -100).all()  # the trunk presses on the floor
     np.testing.assert_allclose(got.ground_contact_w, ref.ground_contact_w, atol=0.5)
     np.testing.assert_allclose(got.contact_w, ref.contact_w, atol=0.5)
+
+
+@pytest.mark.slow
+def test_a_device_resident_task_computes_what_the_host_one_does():
+    """The recipe task on MuJoCo Warp with its state on the device (torch, as training runs it) against
+    the same engine with host numpy state: 20 steps of the same actions from the same starts (noise off,
+    so that both draw one host random stream), the same observations and rewards to float32 precision."""
+    import torch
+
+    from gyf.tasks.observations import NoiseCfg
+    from gyf.tasks.transition_code import CodeTransitionTask, CodeTransitionTaskCfg
+
+    def task(resident: bool) -> CodeTransitionTask:
+        sim = SimCfg(num_envs=WORLDS, backend="mjx-warp", resident=resident, jacobian="sparse", impratio=10.0)
+        cfg = CodeTransitionTaskCfg(env=EnvCfg(sim=sim, noise=NoiseCfg(enabled=False)))
+        return CodeTransitionTask(cfg, seed=SEED)
+
+    host, dev = task(False), task(True)
+    obs_h, _ = host.reset()
+    obs_d, priv_d = dev.reset()
+    assert isinstance(obs_d, torch.Tensor) and obs_d.dtype == torch.float32 and isinstance(priv_d, torch.Tensor)
+    np.testing.assert_allclose(obs_d.numpy(), obs_h, atol=1e-5)
+    u = np.random.default_rng(0).normal(0.0, 0.3, size=(20, WORLDS, 12))
+    rewards_h, rewards_d = [], []
+    for k in range(20):
+        out_h = host.step(u[k])
+        out_d = dev.step(torch.from_numpy(u[k]).float())
+        assert isinstance(out_d.reward, torch.Tensor) and isinstance(out_d.done, torch.Tensor)
+        rewards_h.append(out_h.reward)
+        rewards_d.append(out_d.reward.numpy())
+    np.testing.assert_allclose(out_d.obs.numpy(), out_h.obs, rtol=1e-3, atol=1e-3)
+    np.testing.assert_allclose(np.array(rewards_d), np.array(rewards_h), rtol=1e-3, atol=1e-5)
+    assert np.abs(np.array(rewards_h)).max() > 0.01  # rewards that say something

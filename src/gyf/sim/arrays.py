@@ -25,11 +25,15 @@ def device_of(x):
 
 
 def like(value, ref):
-    """``value`` (a numpy constant or number) as an array in ``ref``'s namespace and on its device,
-    floats in ``ref``'s float dtype. Unchanged for a numpy ``ref``, so numpy code keeps its numbers."""
+    """``value`` (a constant, a host array or an array of ``ref``'s namespace) in ``ref``'s namespace
+    and on its device, floats in ``ref``'s float dtype. Unchanged for a numpy ``ref``, so numpy code
+    keeps its numbers."""
     if isinstance(ref, np.ndarray):
         return value
     xp = xp_of(ref)
+    if not isinstance(value, np.ndarray | np.generic | float | int | bool | list | tuple):
+        floating = xp.isdtype(value.dtype, "real floating")
+        return xp.asarray(value, dtype=ref.dtype if floating else None, device=device_of(ref))
     value = np.asarray(value)
     dtype = ref.dtype if value.dtype.kind == "f" else None
     return xp.asarray(value, dtype=dtype, device=device_of(ref))

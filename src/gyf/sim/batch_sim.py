@@ -31,6 +31,7 @@ from mujoco import batch as mjbatch
 from gyf.errors import ConfigError
 from gyf.robot import go1_constants as c
 from gyf.robot.go1_model import BALL_PARK_POS, IMPRATIO, PHYSICS_DT_S, SENSED_BODIES, SceneCfg, build_model
+from gyf.sim.arrays import device_of, like, xp_of, zeros_like_ns
 
 CONTROL_DT_S = 0.02  # [PAPER] 50 Hz controllers
 ACTION_DELAY_S = 0.02  # [PAPER] 20 ms motor delay
@@ -73,6 +74,10 @@ class SimCfg:
     float32 (docs/simulation.md, "Backends")."""
     device: str = "cpu"
     """Where an MJX backend runs: "cpu" or "cuda[:N]". The "mujoco" backend runs on the CPU only."""
+    resident: bool = False
+    """MJX backends: keep the state, the records and everything the task computes from them on the
+    device as torch tensors (float32), with no copy to the host per step. Training sets it; evaluation
+    keeps host numpy arrays for its controllers. The "mujoco" backend's state is host memory anyway."""
 
     def __post_init__(self):
         if self.num_envs <= 0:
@@ -139,6 +144,8 @@ class Substeps:
 class SimBase:
     """The Go1 scene replicated ``num_envs`` times; a backend supplies the engine.
 
+    Arrays are in the namespace, dtype and device of ``ref`` (numpy float64 on the CPU backend, torch
+    float32 on an MJX backend's device when ``SimCfg.resident``); ids may be numpy or of that namespace.
     A backend sets, before calling ``_start``: ``qpos`` (n, nq), ``qvel`` (n, nv), ``xpos`` (n, nbody, 3)
     (body positions at the last substep's kinematics), ``warmstart`` (n, nv), ``ctrl`` (n, 12), the
     per-simulation model parameters ``geom_friction`` (n, ngeom, 3), ``geom_solref`` (n, ngeom, 2),
@@ -158,29 +165,30 @@ class SimBase:
     _gain: np.ndarray
     _bias: np.ndarray
 
-    def __init__(self, cfg: SimCfg, scene: SceneCfg = SceneCfg()):
+    def __init__(self, cfg: SimCfg, scene: SceneCfg = SceneCfg(), ref=None, model: mujoco.MjModel | None = None):
+        """ref: an empty array of the state's namespace, dtype and device (default numpy float64);
+        model: the scene's ``compiled_model``, where the backend needed it first."""
         delay_substeps = cfg.action_delay_s / PHYSICS_DT_S
+        self.ref = np.zeros(0) if ref is None else ref
+        self.xp = xp = xp_of(self.ref)
         self.cfg = cfg
         self.n = cfg.num_envs
-        self.model = build_model(scene)
-        self.model.opt.jacobian = JACOBIANS[cfg.jacobian]
-        self.model.opt.impratio = cfg.impratio
-        self.model.actuator_forcerange[:] *= cfg.effort_scale
-        m = self.model
+        self.model = m = self.compiled_model(cfg, scene) if model is None else model
         self.nbody = m.nbody
         # Per-simulation nominal PD gains (randomized per episode), (n, 12).
-        self.kp = np.full((self.n, c.NUM_JOINTS), c.KP_DEFAULT)
-        self.kd = np.full((self.n, c.NUM_JOINTS), c.KD_DEFAULT)
+        self.kp = zeros_like_ns((self.n, c.NUM_JOINTS), self.ref) + c.KP_DEFAULT
+        self.kd = zeros_like_ns((self.n, c.NUM_JOINTS), self.ref) + c.KD_DEFAULT
 
         self.delay_substeps = int(round(delay_substeps))
         # Action history at control rate; slot 0 is the newest.
         self._history_len = math.ceil(self.delay_substeps / SUBSTEPS) + 1
-        self._actions = np.zeros((self._history_len, self.n, c.NUM_JOINTS))
-        self._kp_scales = np.ones((self._history_len, self.n))
-        self._kd_scales = np.ones((self._history_len, self.n))
+        self._actions = zeros_like_ns((self._history_len, self.n, c.NUM_JOINTS), self.ref)
+        self._kp_scales = zeros_like_ns((self._history_len, self.n), self.ref) + 1.0
+        self._kd_scales = zeros_like_ns((self._history_len, self.n), self.ref) + 1.0
         # Substep j of a step uses the action issued at (j - delay) substeps.
         self._ctrl_slot = np.array([math.ceil((self.delay_substeps - j) / SUBSTEPS) for j in range(SUBSTEPS)])
-        self._ctrl = np.zeros((self.n, SUBSTEPS, c.NUM_JOINTS))
+        self._ctrl = zeros_like_ns((self.n, SUBSTEPS, c.NUM_JOINTS), self.ref)
+        self._all = xp.arange(self.n, device=device_of(self.ref))
 
         self.trunk_id = m.body("trunk").id
         # The model's own trunk inertial (a --model file's need not be gyf's): randomization's nominal.
@@ -202,10 +210,20 @@ class SimBase:
         self.sensed_body_ids = np.array([m.body(b).id for b in SENSED_BODIES])
         self.sensed_body_mass = m.body_mass[self.sensed_body_ids].copy()  # nominal (B,)
 
+    @staticmethod
+    def compiled_model(cfg: SimCfg, scene: SceneCfg) -> mujoco.MjModel:
+        """The scene's model with ``cfg``'s solver settings and effort scale."""
+        model = build_model(scene)
+        model.opt.jacobian = JACOBIANS[cfg.jacobian]
+        model.opt.impratio = cfg.impratio
+        model.actuator_forcerange[:] *= cfg.effort_scale
+        return model
+
     def _start(self) -> None:
         """Every simulation at the model defaults with nominal gains; a backend calls it last in ``__init__``."""
-        self.reset_default(np.arange(self.n))
-        self._apply_gains(np.arange(self.n), np.ones(self.n), np.ones(self.n))
+        ones = zeros_like_ns(self.n, self.ref) + 1.0
+        self.reset_default(self._all)
+        self._apply_gains(self._all, ones, ones)
 
     # --- engine -----------------------------------------------------------------
     def _reset_rows(self, ids: np.ndarray) -> None:
@@ -234,6 +252,7 @@ class SimBase:
         The action history is filled with ``q_target`` (k, 12), so the delayed
         first substeps hold that pose rather than zero angles.
         """
+        qpos, qvel, q_target = (like(x, self.ref) for x in (qpos, qvel, q_target))
         self._reset_rows(ids)
         self.qpos[ids] = qpos
         self.qvel[ids] = qvel
@@ -247,16 +266,16 @@ class SimBase:
     def park_ball(self, ids: np.ndarray) -> None:
         """Take the ball out of the scene for simulations ``ids``."""
         a, v = self.ball_qpos_adr, self.ball_qvel_adr
-        self.qpos[ids, a : a + 3] = BALL_PARK_POS
-        self.qpos[ids, a + 3 : a + 7] = (1.0, 0.0, 0.0, 0.0)
+        self.qpos[ids, a : a + 3] = like(BALL_PARK_POS, self.ref)
+        self.qpos[ids, a + 3 : a + 7] = like(np.array([1.0, 0.0, 0.0, 0.0]), self.ref)
         self.qvel[ids, v : v + 6] = 0.0
 
     def launch_ball(self, ids: np.ndarray, pos_w: np.ndarray, vel_w: np.ndarray) -> None:
         """Put the ball at pos_w (k, 3) flying at vel_w (k, 3) in simulations ``ids``."""
         a, v = self.ball_qpos_adr, self.ball_qvel_adr
-        self.qpos[ids, a : a + 3] = pos_w
-        self.qpos[ids, a + 3 : a + 7] = (1.0, 0.0, 0.0, 0.0)
-        self.qvel[ids, v : v + 3] = vel_w
+        self.qpos[ids, a : a + 3] = like(pos_w, self.ref)
+        self.qpos[ids, a + 3 : a + 7] = like(np.array([1.0, 0.0, 0.0, 0.0]), self.ref)
+        self.qvel[ids, v : v + 3] = like(vel_w, self.ref)
         self.qvel[ids, v + 3 : v + 6] = 0.0
 
     # --- gains ----------------------------------------------------------------
@@ -278,20 +297,21 @@ class SimBase:
         action: (n, 12) joint targets (rad), clipped to the PD target range (c.TARGET_*).
         kp_scale, kd_scale: (n,) multipliers of each simulation's Kp and Kd this step (Kp 0 = damping).
         """
-        self._actions = np.roll(self._actions, 1, axis=0)
-        self._actions[0] = np.clip(action, c.TARGET_LOWER_RAD, c.TARGET_UPPER_RAD)
+        xp, ref = self.xp, self.ref
+        self._actions = xp.roll(self._actions, 1, axis=0)
+        self._actions[0] = xp.clip(like(action, ref), like(c.TARGET_LOWER_RAD, ref), like(c.TARGET_UPPER_RAD, ref))
         # Gains are model parameters, fixed within one batch call: a Kp switch (e.g. to damping)
         # takes the delay of the step's first substep, rounded to whole control steps.
-        self._kp_scales = np.roll(self._kp_scales, 1, axis=0)
-        self._kp_scales[0] = 1.0 if kp_scale is None else kp_scale
-        self._kd_scales = np.roll(self._kd_scales, 1, axis=0)
-        self._kd_scales[0] = 1.0 if kd_scale is None else kd_scale
+        self._kp_scales = xp.roll(self._kp_scales, 1, axis=0)
+        self._kp_scales[0] = 1.0 if kp_scale is None else like(kp_scale, ref)
+        self._kd_scales = xp.roll(self._kd_scales, 1, axis=0)
+        self._kd_scales[0] = 1.0 if kd_scale is None else like(kd_scale, ref)
         slot = self._ctrl_slot[0]
-        self._apply_gains(np.arange(self.n), self._kp_scales[slot], self._kd_scales[slot])
-        self._ctrl[:] = self._actions[self._ctrl_slot].transpose(1, 0, 2)
+        self._apply_gains(self._all, self._kp_scales[slot], self._kd_scales[slot])
+        self._ctrl[:] = xp.permute_dims(self._actions[self._ctrl_slot], (1, 0, 2))
         sub = self._substeps(self._ctrl)
-        bad_state = ~np.isfinite(self.qpos).all(axis=1) | ~np.isfinite(self.qvel).all(axis=1)
-        bad_state |= np.abs(self.qvel[:, self.robot_qvel]).max(axis=1) > DIVERGED_QVEL
+        bad_state = ~xp.all(xp.isfinite(self.qpos), axis=1) | ~xp.all(xp.isfinite(self.qvel), axis=1)
+        bad_state |= xp.max(xp.abs(self.qvel[:, self.robot_qvel]), axis=1) > DIVERGED_QVEL
         return StepRecord(
             base_acc_w=sub.body_acc_w[:, :, 0],
             body_acc_w=sub.body_acc_w,

@@ -30,6 +30,7 @@ import numpy as np
 
 from gyf.errors import UserError
 from gyf.robot.go1_model import SENSED_BODIES, SceneCfg, go1_xml
+from gyf.sim.arrays import like
 from gyf.sim.batch_sim import SUBSTEPS, SimBase, SimCfg, Substeps
 
 # Model parameters that differ per simulation (domain randomization and the PD gains write them).
@@ -77,35 +78,58 @@ class _HostStateSim(SimBase):
         self.ctrl[ids] = 0.0
 
 
-class WarpSim(_HostStateSim):
-    """MuJoCo Warp (the engine MJX's "warp" implementation runs), one world per simulation."""
+class _WarpEngine:
+    """MuJoCo Warp's model and data for n worlds, and one control step of SUBSTEPS steps with records."""
 
-    def __init__(self, cfg: SimCfg, scene: SceneCfg = SceneCfg()):
+    def __init__(self, cfg: SimCfg, model: mujoco.MjModel, n: int):
         _require(cfg.backend, "warp", "mujoco_warp")
         import warp as wp
 
         wp.config.log_level = wp.LOG_WARNING  # no banner and no line per compiled kernel module
         import mujoco_warp as mjw
 
-        super().__init__(cfg, scene)
-        self._wp, self._mjw = wp, mjw
+        self.wp, self.mjw = wp, mjw
         if cfg.device != "cpu" and not wp.get_cuda_device_count():
             raise UserError(f"device {cfg.device} not found: Warp sees no CUDA GPU (use --env.sim.device cpu)")
-        self._device = wp.get_device(cfg.device)
-        with wp.ScopedDevice(self._device):
-            self._m = mjw.put_model(self.model, batch_sizes=dict.fromkeys(PARAMS, self.n))
-            self._d = mjw.put_data(self.model, mujoco.MjData(self.model), nworld=self.n, nconmax=NCONMAX, njmax=NJMAX)
-            d = self._d
-            self._ctrl_seq = wp.zeros((SUBSTEPS, self.n, self.model.nu), dtype=d.ctrl.dtype)  # (S, n, 12)
+        self.device = wp.get_device(cfg.device)
+        with wp.ScopedDevice(self.device):
+            self.m = mjw.put_model(model, batch_sizes=dict.fromkeys(PARAMS, n))
+            self.d = mjw.put_data(model, mujoco.MjData(model), nworld=n, nconmax=NCONMAX, njmax=NJMAX)
+            d = self.d
+            self.ctrl_seq = wp.zeros((SUBSTEPS, n, model.nu), dtype=d.ctrl.dtype)  # (S, n, 12)
             # Per-substep records, (S, n, ...).
-            self._rec = {
+            self.rec = {
                 name: wp.zeros((SUBSTEPS, *getattr(d, name).shape), dtype=getattr(d, name).dtype)
                 for name in ("sensordata", "cfrc_ext", "actuator_force")
             }
+        self.lost = int(mjw.OverflowType.NEFC | mjw.OverflowType.BROADPHASE | mjw.OverflowType.NARROWPHASE)
+
+    def forward(self) -> None:
+        with self.wp.ScopedDevice(self.device):
+            self.mjw.forward(self.m, self.d)
+
+    def run(self) -> None:
+        """SUBSTEPS physics steps with the controls in ``ctrl_seq``, each substep's records kept."""
+        wp, d = self.wp, self.d
+        d.overflow.zero_()
+        with wp.ScopedDevice(self.device):
+            for j in range(SUBSTEPS):
+                wp.copy(d.ctrl, self.ctrl_seq[j])
+                self.mjw.step(self.m, d)
+                for name, buf in self.rec.items():
+                    wp.copy(buf[j], getattr(d, name))
+
+
+class WarpSim(_HostStateSim):
+    """MuJoCo Warp (the engine MJX's "warp" implementation runs), one world per simulation."""
+
+    def __init__(self, cfg: SimCfg, scene: SceneCfg = SceneCfg()):
+        super().__init__(cfg, scene)
+        self._engine = _WarpEngine(cfg, self.model, self.n)
         self._start()
 
     def _upload(self) -> None:
-        d, m = self._d, self._m
+        d, m = self._engine.d, self._engine.m
         d.qpos.assign(self.qpos)
         d.qvel.assign(self.qvel)
         d.qacc_warmstart.assign(self.warmstart)
@@ -114,7 +138,7 @@ class WarpSim(_HostStateSim):
             getattr(m, name).assign(value)
 
     def _download(self) -> None:
-        d = self._d
+        d = self._engine.d
         self.qpos[:] = d.qpos.numpy()
         self.qvel[:] = d.qvel.numpy()
         self.warmstart[:] = d.qacc_warmstart.numpy()
@@ -123,31 +147,71 @@ class WarpSim(_HostStateSim):
 
     def _forward(self, ids: np.ndarray) -> None:
         self._upload()
-        with self._wp.ScopedDevice(self._device):
-            self._mjw.forward(self._m, self._d)
+        self._engine.forward()
         self._download()
 
     def _substeps(self, ctrl: np.ndarray) -> Substeps:
-        wp, d = self._wp, self._d
+        e = self._engine
         self._upload()
-        self._ctrl_seq.assign(np.ascontiguousarray(ctrl.transpose(1, 0, 2)))
-        d.overflow.zero_()
-        with wp.ScopedDevice(self._device):
-            for j in range(SUBSTEPS):
-                wp.copy(d.ctrl, self._ctrl_seq[j])
-                self._mjw.step(self._m, d)
-                for name, buf in self._rec.items():
-                    wp.copy(buf[j], getattr(d, name))
+        e.ctrl_seq.assign(np.ascontiguousarray(ctrl.transpose(1, 0, 2)))
+        e.run()
         self._download()
         n = self.n
-        lost = self._mjw.OverflowType.NEFC | self._mjw.OverflowType.BROADPHASE | self._mjw.OverflowType.NARROWPHASE
-        sensed = self._rec["sensordata"].numpy().transpose(1, 0, 2).reshape(n, SUBSTEPS, 2, B, 3)
+        sensed = e.rec["sensordata"].numpy().transpose(1, 0, 2).reshape(n, SUBSTEPS, 2, B, 3)
         return Substeps(
             body_acc_w=sensed[:, :, 0].astype(np.float64),
             ground_contact_w=sensed[:, :, 1].astype(np.float64),
-            contact_w=self._rec["cfrc_ext"].numpy().transpose(1, 0, 2, 3)[..., 3:6].astype(np.float64),
-            torque=self._rec["actuator_force"].numpy().transpose(1, 0, 2).astype(np.float64),
-            warned=(d.overflow.numpy() & int(lost)) != 0,  # contacts or constraint rows did not fit
+            contact_w=e.rec["cfrc_ext"].numpy().transpose(1, 0, 2, 3)[..., 3:6].astype(np.float64),
+            torque=e.rec["actuator_force"].numpy().transpose(1, 0, 2).astype(np.float64),
+            warned=(e.d.overflow.numpy() & e.lost) != 0,  # contacts or constraint rows did not fit
+        )
+
+
+class WarpDeviceSim(SimBase):
+    """MuJoCo Warp with the state of record on the device (``SimCfg.resident``): ``qpos``, ``qvel``,
+    the per-simulation parameters and the records are torch views of Warp's own arrays (DLPack, no
+    copies), so a control step moves nothing through the host."""
+
+    def __init__(self, cfg: SimCfg, scene: SceneCfg = SceneCfg()):
+        import torch
+
+        model = SimBase.compiled_model(cfg, scene)
+        n = cfg.num_envs
+        self._engine = e = _WarpEngine(cfg, model, n)
+        view = e.wp.to_torch
+        super().__init__(cfg, scene, torch.zeros(0, dtype=torch.float32, device=view(e.d.qpos).device), model)
+        d, m = e.d, e.m
+        self.qpos, self.qvel, self.xpos = view(d.qpos), view(d.qvel), view(d.xpos)
+        self.warmstart, self.ctrl = view(d.qacc_warmstart), view(d.ctrl)
+        self._gain, self._bias = view(m.actuator_gainprm), view(m.actuator_biasprm)
+        self.geom_friction, self.geom_solref = view(m.geom_friction), view(m.geom_solref)
+        self.body_mass, self.body_ipos = view(m.body_mass), view(m.body_ipos)
+        self._qpos0 = like(self.model.qpos0, self.ref)
+        self._ctrl_seq = view(e.ctrl_seq)
+        self._rec = {name: view(buf) for name, buf in e.rec.items()}
+        self._overflow = view(d.overflow)
+        self._start()
+
+    def _reset_rows(self, ids) -> None:
+        self.qpos[ids] = self._qpos0
+        self.qvel[ids] = 0.0
+        self.warmstart[ids] = 0.0
+        self.ctrl[ids] = 0.0
+
+    def _forward(self, ids) -> None:
+        self._engine.forward()
+
+    def _substeps(self, ctrl) -> Substeps:
+        self._ctrl_seq.copy_(ctrl.permute(1, 0, 2))
+        self._engine.run()
+        n, rec = self.n, self._rec
+        sensed = rec["sensordata"].permute(1, 0, 2).reshape(n, SUBSTEPS, 2, B, 3)
+        return Substeps(
+            body_acc_w=sensed[:, :, 0],
+            ground_contact_w=sensed[:, :, 1],
+            contact_w=rec["cfrc_ext"].permute(1, 0, 2, 3)[..., 3:6].clone(),
+            torque=rec["actuator_force"].permute(1, 0, 2).clone(),
+            warned=(self._overflow & self._engine.lost) != 0,
         )
 
 
@@ -254,5 +318,9 @@ def _strip_contact_sensors(model: mujoco.MjModel, scene: SceneCfg) -> mujoco.MjM
 
 
 def make_mjx_sim(cfg: SimCfg, scene: SceneCfg = SceneCfg()) -> SimBase:
-    """The MJX backend ``cfg.backend`` names."""
-    return WarpSim(cfg, scene) if cfg.backend == "mjx-warp" else JaxSim(cfg, scene)
+    """The MJX backend ``cfg.backend`` names (its device-resident form where ``cfg.resident``)."""
+    if cfg.backend == "mjx-warp":
+        return WarpDeviceSim(cfg, scene) if cfg.resident else WarpSim(cfg, scene)
+    if cfg.resident:
+        raise UserError("backend mjx-jax keeps its state on the host for now (use mjx-warp to train on the device)")
+    return JaxSim(cfg, scene)

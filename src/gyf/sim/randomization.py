@@ -14,6 +14,7 @@ import numpy as np
 
 from gyf.errors import ConfigError
 from gyf.robot import go1_constants as c
+from gyf.sim.arrays import like
 from gyf.sim.batch_sim import SimBase
 
 
@@ -69,23 +70,27 @@ def ground_solref(restitution: np.ndarray) -> np.ndarray:
 
 
 def apply_randomization(sim: SimBase, ids: np.ndarray, cfg: RandomizationCfg, rng: np.random.Generator) -> None:
-    """Draw new physical parameters for simulations ``ids`` (nominal values when disabled)."""
+    """Draw new physical parameters for simulations ``ids`` (host ints; nominal values when disabled).
+
+    Draws come from the host ``rng`` whatever the simulation's namespace, so a device-resident run
+    draws the CPU backend's parameters."""
     k = len(ids)
     g = sim.ground_geom_ids
     trunk = sim.trunk_id
+    ref = sim.ref
     if not cfg.enabled:
         sim.geom_friction[np.ix_(ids, g, [0])] = 1.0
-        sim.geom_solref[ids[:, None], g[None, :]] = ground_solref(np.zeros(k))[:, None]
+        sim.geom_solref[ids[:, None], g[None, :]] = like(ground_solref(np.zeros(k))[:, None], ref)
         sim.kp[ids] = c.KP_DEFAULT
         sim.kd[ids] = c.KD_DEFAULT
         sim.body_mass[ids, trunk] = sim.trunk_mass_kg
-        sim.body_ipos[ids, trunk] = sim.trunk_com_b
+        sim.body_ipos[ids, trunk] = like(sim.trunk_com_b, ref)
         return
     friction = rng.uniform(*cfg.friction, size=(k, 1))
-    sim.geom_friction[ids[:, None], g[None, :], 0] = friction
-    sim.geom_solref[ids[:, None], g[None, :]] = ground_solref(rng.uniform(*cfg.restitution, size=k))[:, None]
-    sim.kp[ids] = c.KP_DEFAULT * rng.uniform(*cfg.kp_scale, size=(k, 1))
-    sim.kd[ids] = c.KD_DEFAULT * rng.uniform(*cfg.kd_scale, size=(k, 1))
-    sim.body_mass[ids, trunk] = sim.trunk_mass_kg + rng.uniform(*cfg.trunk_mass_delta_kg, size=k)
+    sim.geom_friction[ids[:, None], g[None, :], 0] = like(friction, ref)
+    sim.geom_solref[ids[:, None], g[None, :]] = like(ground_solref(rng.uniform(*cfg.restitution, size=k))[:, None], ref)
+    sim.kp[ids] = like(c.KP_DEFAULT * rng.uniform(*cfg.kp_scale, size=(k, 1)), ref)
+    sim.kd[ids] = like(c.KD_DEFAULT * rng.uniform(*cfg.kd_scale, size=(k, 1)), ref)
+    sim.body_mass[ids, trunk] = like(sim.trunk_mass_kg + rng.uniform(*cfg.trunk_mass_delta_kg, size=k), ref)
     shift = rng.uniform(-cfg.trunk_com_shift_m, cfg.trunk_com_shift_m, size=(k, 3))
-    sim.body_ipos[ids, trunk] = sim.trunk_com_b + shift
+    sim.body_ipos[ids, trunk] = like(sim.trunk_com_b + shift, ref)

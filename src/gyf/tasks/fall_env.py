@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gyf.sim.arrays import vec_norm
+from gyf.sim.arrays import copy, like, to_numpy, vec_norm, zeros_like_ns
 from gyf.sim.batch_sim import CONTROL_DT_S, SimCfg, StepRecord, make_sim
 from gyf.sim.command import PDCommand
 from gyf.sim.randomization import RandomizationCfg, apply_randomization
@@ -65,22 +65,32 @@ class FallEnv:
         self.scenario = scenario
         self.cfg = cfg
         self.n = cfg.sim.num_envs
-        self.rng = np.random.default_rng(seed)
+        self.rng = np.random.default_rng(seed)  # starts, randomization, ball launches: drawn on the host
         self.sim = make_sim(cfg.sim, scenario.scene)
         self.kin = Kinematics(scenario.scene)
-        self.history = ObsHistory(self.n)
-        self.step_count = np.zeros(self.n, dtype=np.int64)
-        self.active = np.zeros(self.n, dtype=bool)
-        self.ball_touched = np.zeros(self.n, dtype=bool)
-        self.ball_gone = np.ones(self.n, dtype=bool)
-        self.foot_contact = np.zeros((self.n, 4), dtype=bool)
-        self.initial_q_target = np.zeros((self.n, 12))
-        self.ball_launch_step = np.zeros(self.n, dtype=np.int64)
-        self.strike = np.ones(self.n, dtype=bool)  # the disturbance reaches this env's start
-        self.handover_step = np.full(self.n, -1, dtype=np.int64)  # when the fall started (-1: not yet)
-        self._imu = np.zeros((self.n, 6))  # the gyro and gravity readings an IMU dropout holds
+        ref, xp, n = self.sim.ref, self.sim.xp, self.n
+        # Observation noise: numpy's stream on the CPU backend, a torch generator on a resident device.
+        self.noise_rng = self.rng if xp is np else self._torch_generator(ref, seed)
+        self.history = ObsHistory(n, ref)
+        i64, flag = xp.int64, xp.bool
+        self.step_count = zeros_like_ns(n, ref, i64)
+        self.active = zeros_like_ns(n, ref, flag)
+        self.ball_touched = zeros_like_ns(n, ref, flag)
+        self.ball_gone = ~zeros_like_ns(n, ref, flag)
+        self.foot_contact = zeros_like_ns((n, 4), ref, flag)
+        self.initial_q_target = zeros_like_ns((n, 12), ref)
+        self.ball_launch_step = zeros_like_ns(n, ref, i64)
+        self.strike = ~zeros_like_ns(n, ref, flag)  # the disturbance reaches this env's start
+        self.handover_step = zeros_like_ns(n, ref, i64) - 1  # when the fall started (-1: not yet)
+        self._imu = zeros_like_ns((n, 6), ref)  # the gyro and gravity readings an IMU dropout holds
         self.unstable_resets = 0
         self.disturbance_step = int(round(scenario.working_s / CONTROL_DT_S))
+
+    @staticmethod
+    def _torch_generator(ref, seed: int):
+        import torch
+
+        return torch.Generator(device=ref.device).manual_seed(seed)
 
     @property
     def horizon_steps(self) -> int:
@@ -88,12 +98,13 @@ class FallEnv:
 
     def reset(self, ids: np.ndarray | None = None) -> np.ndarray:
         """Draw fresh starts for ``ids`` (all by default); returns the (n, 138) history."""
-        ids = np.arange(self.n) if ids is None else np.asarray(ids)
+        ids = np.arange(self.n) if ids is None else to_numpy(ids)  # starts are drawn on the host
+        ref = self.sim.ref
         st = self.scenario.sample(self.kin, self.rng, len(ids))
         apply_randomization(self.sim, ids, self.cfg.randomization, self.rng)
         self.sim.set_state(ids, st.qpos, st.qvel, st.q_target)
-        self.initial_q_target[ids] = st.q_target
-        self.strike[ids] = True if st.strike is None else st.strike
+        self.initial_q_target[ids] = like(st.q_target, ref)
+        self.strike[ids] = True if st.strike is None else like(st.strike, ref)
         self.step_count[ids] = 0
         self.active[ids] = self.scenario.handover == "start"
         self.handover_step[ids] = 0 if self.scenario.handover == "start" else -1
@@ -101,7 +112,7 @@ class FallEnv:
         self.ball_launch_step[ids] = 0
         if self.sim.has_ball:  # starts without a strike leave the ball parked
             v = self.sim.ball_qvel_adr
-            self.ball_gone[ids] = ~np.any(st.qvel[:, v : v + 3] != 0.0, axis=1)
+            self.ball_gone[ids] = like(~np.any(st.qvel[:, v : v + 3] != 0.0, axis=1), ref)
         else:
             self.ball_gone[ids] = True
         self.foot_contact[ids] = False
@@ -112,25 +123,27 @@ class FallEnv:
     def _observe(self, ids: np.ndarray) -> np.ndarray:
         s = self.sim
         obs = observation(s.qpos[ids, :19], s.qvel[ids, :18], self.foot_contact[ids], s.last_action[ids])
-        obs = add_noise(obs, self.cfg.noise, self.rng)
+        obs = add_noise(obs, self.cfg.noise, self.noise_rng)
         drop = self.cfg.noise.imu_dropout_steps
         if drop:
             # From the step after the fall starts, for ``drop`` steps, the IMU repeats its reading then.
             since = self.step_count[ids] - self.handover_step[ids]
             frozen = (self.handover_step[ids] >= 0) & (since > 0) & (since <= drop)
-            imu = np.concatenate([obs[:, ANG_VEL], obs[:, GRAVITY]], axis=1)
-            imu = np.where(frozen[:, None], self._imu[ids], imu)
+            xp = self.sim.xp
+            imu = xp.concat([obs[:, ANG_VEL], obs[:, GRAVITY]], axis=1)
+            imu = xp.where(frozen[:, None], self._imu[ids], imu)
             self._imu[ids] = imu
             obs[:, ANG_VEL], obs[:, GRAVITY] = imu[:, :3], imu[:, 3:]
         return obs
 
     def step(self, cmd: PDCommand) -> EnvStep:
+        xp = self.sim.xp
         rec = self.sim.step(cmd.q_target, cmd.kp_scale, cmd.kd_scale)
-        was_active = self.active.copy()
+        was_active = copy(self.active)
         self.step_count += 1
         if self.scenario.disturbance != "none":
-            due = np.flatnonzero(self.step_count == self.disturbance_step)
-            if due.size:
+            due = xp.nonzero(self.step_count == self.disturbance_step)[0]
+            if due.shape[0]:
                 self._disturb(due)
         self.foot_contact = vec_norm(rec.contact_w[:, -1, self.sim.foot_body_ids]) > FOOT_CONTACT_THRESHOLD_N
         if self.sim.has_ball:
@@ -139,23 +152,23 @@ class FallEnv:
         self.handover_step[started] = self.step_count[started]
         unstable = rec.unstable
         if unstable.any():
-            bad = np.flatnonzero(unstable)
-            self.unstable_resets += len(bad)
+            bad = xp.nonzero(unstable)[0]
+            self.unstable_resets += int(bad.shape[0])
             self.reset(bad)
-        obs = self._observe(np.arange(self.n))
+        obs = self._observe(self.sim._all)
         return EnvStep(self.history.push(obs), rec, was_active, unstable)
 
     def _disturb(self, ids: np.ndarray) -> None:
         """The scenario's disturbance after the working phase: a ball strike."""
         sc, s = self.scenario, self.sim
         ids = ids[self.strike[ids]]
-        if not ids.size:
+        if not ids.shape[0]:
             return
         if sc.disturbance_probability < 1.0:  # drawn only then: scenarios that always strike keep their random stream
-            ids = ids[self.rng.random(len(ids)) < sc.disturbance_probability]
-            if not ids.size:
+            ids = ids[like(self.rng.random(ids.shape[0]) < sc.disturbance_probability, ids)]
+            if not ids.shape[0]:
                 return
-        s.launch_ball(ids, *sc.ball_launch(self.kin, self.rng, s.qpos[ids]))
+        s.launch_ball(ids, *sc.ball_launch(self.kin, self.rng, to_numpy(s.qpos[ids])))
         self.ball_gone[ids] = False
         self.ball_touched[ids] = False
         self.ball_launch_step[ids] = self.step_count[ids]
@@ -170,7 +183,7 @@ class FallEnv:
         timeout = (self.step_count - self.ball_launch_step) * CONTROL_DT_S >= BALL_TIMEOUT_S
         remove = ~self.ball_gone & ((self.ball_touched & ~in_contact) | timeout)
         if remove.any():
-            ids = np.flatnonzero(remove)
+            ids = self.sim.xp.nonzero(remove)[0]
             self.sim.park_ball(ids)
             self.ball_gone[ids] = True
             if self.scenario.handover == "ball_contact":

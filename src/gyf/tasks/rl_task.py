@@ -15,6 +15,7 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from gyf.robot.go1_model import PHYSICS_DT_S
+from gyf.sim.arrays import copy, like, to_numpy, zeros_like_ns
 from gyf.sim.batch_sim import CONTROL_DT_S, SimCfg
 from gyf.sim.command import PDCommand
 from gyf.sim.physics import ground_contact_force, kinematic_acc, paper_contact_force
@@ -82,32 +83,34 @@ class RLTask:
         self.n = cfg.env.sim.num_envs
         self.max_episode_length = int(round(cfg.episode_s / CONTROL_DT_S))
         sim = self.env.sim
-        self._ones = np.ones(self.n)
+        ref, xp = sim.ref, sim.xp
+        self.ref, self.xp = ref, xp  # the simulation's namespace: numpy, or torch on a resident device
+        self._ones = zeros_like_ns(self.n, ref) + 1.0
         self.scales = {f.name: getattr(scales, f.name) for f in fields(scales)}
         for name in self.scales:
             if name not in TERMS:
                 raise KeyError(f"no reward term named {name!r}")
-        self._nominal_q = np.stack([t.q for t in self.targets])
-        self._nominal_h = np.array([t.height_m for t in self.targets])
-        self._nominal_g = np.stack([t.gravity_b for t in self.targets])
+        self._nominal_q = like(np.stack([t.q for t in self.targets]), ref)
+        self._nominal_h = like(np.array([t.height_m for t in self.targets]), ref)
+        self._nominal_g = like(np.stack([t.gravity_b for t in self.targets]), ref)
         self._to_joint_targets = joint_target_map(cfg.action_space)
-        self._prev_net_force_z = np.zeros((self.n, len(sim.sensed_body_ids)))
-        self._prev_step_acc_z = np.zeros((self.n, len(sim.sensed_body_ids)))
-        self._fresh = np.ones(self.n, dtype=bool)
-        self._safety = SafetyPeaks(self.n)  # the evaluation's peaks over each episode, for the logs
-        self.obs = np.zeros((self.n, self.num_obs))
-        self._last_contact_z = np.zeros(self.n)
-        self._last_foot_z = np.zeros((self.n, 4))
-        self.step_ground_contact_n = np.zeros(self.n)
-        self.episode_step = np.zeros(self.n, dtype=np.int64)
+        self._prev_net_force_z = zeros_like_ns((self.n, len(sim.sensed_body_ids)), ref)
+        self._prev_step_acc_z = zeros_like_ns((self.n, len(sim.sensed_body_ids)), ref)
+        self._fresh = ~zeros_like_ns(self.n, ref, xp.bool)
+        self._safety = SafetyPeaks(self.n, ref=ref)  # the evaluation's peaks over each episode, for the logs
+        self.obs = zeros_like_ns((self.n, self.num_obs), ref)
+        self._last_contact_z = zeros_like_ns(self.n, ref)
+        self._last_foot_z = zeros_like_ns((self.n, 4), ref)
+        self.step_ground_contact_n = zeros_like_ns(self.n, ref)
+        self.episode_step = zeros_like_ns(self.n, ref, xp.int64)
 
     def target_index(self) -> np.ndarray:
         """Index into ``targets`` for every env, (n,) int."""
-        return np.zeros(self.n, dtype=np.int64)
+        return zeros_like_ns(self.n, self.ref, self.xp.int64)
 
     def terminated(self) -> np.ndarray:
         """(n,) bool: episodes that end here without bootstrapping (a failure); none by default."""
-        return np.zeros(self.n, dtype=bool)
+        return zeros_like_ns(self.n, self.ref, self.xp.bool)
 
     # --- episode bookkeeping -----------------------------------------------------------
     def reset(self) -> tuple[np.ndarray, np.ndarray]:
@@ -115,7 +118,7 @@ class RLTask:
         self._begin(np.arange(self.n))
         # Stagger the first episodes' time-outs so that each rollout mixes every phase of an
         # episode instead of all environments ending in the same iteration.
-        self.episode_step[:] = self.env.rng.integers(0, self.max_episode_length, size=self.n)
+        self.episode_step[:] = like(self.env.rng.integers(0, self.max_episode_length, size=self.n), self.ref)
         return self.obs, self.privileged()
 
     def _begin(self, ids: np.ndarray) -> None:
@@ -128,7 +131,7 @@ class RLTask:
     def privileged(self) -> np.ndarray:
         """Critic-only state: base velocity, height, target, contact loads, ball, (n, 16)."""
         s, env = self.env.sim, self.env
-        out = np.zeros((self.n, PRIVILEGED_DIM))
+        out = zeros_like_ns((self.n, PRIVILEGED_DIM), self.ref)
         out[:, 0:3] = s.qvel[:, 0:3]
         out[:, 3] = s.qpos[:, 2]
         out[:, 4] = self._nominal_g[self.target_index(), 2]  # -1 regular, +1 reversed, 0 standing
@@ -145,7 +148,8 @@ class RLTask:
     def step(self, u: np.ndarray) -> TaskStep:
         """u: (n, 12) actions in the task's action space (see ``tasks/actions.py``)."""
         env, sim = self.env, self.env.sim
-        last_action = sim.last_action.copy()
+        xp = self.xp
+        last_action = copy(sim.last_action)
         out = env.step(PDCommand(self._to_joint_targets(u), self._ones))
         rec = out.record
 
@@ -155,13 +159,13 @@ class RLTask:
         acc = rec.body_acc_w
         acc_z = kinematic_acc(acc)[..., 2]  # (n, S, B) each sensed body's vertical acceleration
         net_z = body_mass[:, None, :] * acc_z
-        prev = np.where(self._fresh[:, None], net_z[:, 0], self._prev_net_force_z)
+        prev = xp.where(self._fresh[:, None], net_z[:, 0], self._prev_net_force_z)
         # The trunk's kinematic acceleration (n, S, 3), and the substep before it (n, 3): a fresh
         # episode's own first substep, so that it has no jerk (rewards and logged peaks alike).
         base_acc = kinematic_acc(rec.base_acc_w)
         prev_base_acc = self._safety.previous_acc(base_acc)
         step_acc_z = acc_z.mean(axis=1)  # (n, B): the 20 ms velocity difference
-        prev_step_acc_z = np.where(self._fresh[:, None], step_acc_z, self._prev_step_acc_z)
+        prev_step_acc_z = xp.where(self._fresh[:, None], step_acc_z, self._prev_step_acc_z)
         ctx = RewardContext(
             q=sim.qpos[:, 7:19],
             height_m=sim.qpos[:, 2],
@@ -189,20 +193,20 @@ class RLTask:
             ground_contact_w=rec.ground_contact_w,
         )
         stable = ~out.unstable  # a diverged step's records are not physics: kept out of rewards and logs
-        reward = np.zeros(self.n)
+        reward = zeros_like_ns(self.n, self.ref)
         log: dict[str, float] = {}
         for name, w in self.scales.items():
             if w == 0.0:
                 continue
-            value = np.where(stable, TERMS[name](ctx), 0.0)
+            value = xp.where(stable, TERMS[name](ctx), 0.0)
             reward += w * value * CONTROL_DT_S
             if stable.any():
                 log[f"Reward/{name}"] = float((w * value * CONTROL_DT_S)[stable].mean())
                 log[f"Term/{name}"] = float(value[stable].mean())
         self._prev_net_force_z = net_z[:, -1]
         self._prev_step_acc_z = step_acc_z
-        self._last_contact_z = np.where(stable, paper_contact_force(rec.contact_w, sim.non_foot_body_ids), 0.0)
-        self._last_foot_z = np.where(stable[:, None], rec.contact_w[:, -1, sim.foot_body_ids, 2], 0.0)
+        self._last_contact_z = xp.where(stable, paper_contact_force(rec.contact_w, sim.non_foot_body_ids), 0.0)
+        self._last_foot_z = xp.where(stable[:, None], rec.contact_w[:, -1, sim.foot_body_ids, 2], 0.0)
         ground = ground_contact_force(rec.ground_contact_w)  # (n, S)
         self._safety.update(base_acc, ground, stable)
         self.step_ground_contact_n = ground.mean(axis=1)  # (n,) for a task's terminations
@@ -216,19 +220,20 @@ class RLTask:
         failed = self.terminated() & stable & ~ended
         done = time_out | failed
         if (ended & stable).any():
-            ids = np.flatnonzero(ended & stable)
+            ids = xp.nonzero(ended & stable)[0]
             log.update(self._episode_log(ids, stable_mode[ids], body_mass[ids, 0]))
             env.reset(ids)
         log["Episode/terminated"] = float(failed.sum())
         if failed.any():
-            env.reset(np.flatnonzero(failed))
+            env.reset(xp.nonzero(failed)[0])
         if done.any():
-            self._begin(np.flatnonzero(done))
+            self._begin(xp.nonzero(done)[0])
         log["Episode/unstable_resets"] = float(out.unstable.sum())
         self.obs = env.history.flat() if done.any() else out.obs_history
         return TaskStep(self.obs, self.privileged(), reward, done, time_out, log)
 
     def _episode_log(self, ids: np.ndarray, modes: np.ndarray, trunk_mass: np.ndarray) -> dict[str, float]:
+        modes = to_numpy(modes)
         log = {"Episode/success_fraction": float(np.isin(modes, self.goal_modes).mean())}
         for m in LOGGED_MODES:
             log[f"Episode/{MODE_NAMES[m]}_fraction"] = float((modes == m).mean())

@@ -19,6 +19,7 @@ from typing import Literal
 import numpy as np
 
 from gyf.errors import ConfigError
+from gyf.sim.arrays import zeros_like_ns
 from gyf.tasks.fall_env import EnvCfg
 from gyf.tasks.modes import STANDING, STANDING_STRAIGHT, Mode
 from gyf.tasks.observations import projected_gravity
@@ -82,8 +83,8 @@ class StandingTask(RLTask):
 
     def __init__(self, cfg: StandingTaskCfg, seed: int):
         self.targets = (STANCES[cfg.stance],)
-        self._was_upright = np.zeros(cfg.env.sim.num_envs, dtype=bool)
         super().__init__(cfg, cfg.rewards, seed)
+        self._was_upright = zeros_like_ns(self.n, self.ref, self.xp.bool)
 
     def _begin(self, ids: np.ndarray) -> None:
         super()._begin(ids)

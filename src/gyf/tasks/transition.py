@@ -54,4 +54,4 @@ class TransitionTask(RLTask):
     def target_index(self) -> np.ndarray:
         """0 (regular) where the belly faces down, 1 (reversed) where the back does, (n,)."""
         g = projected_gravity(self.env.sim.qpos[:, 3:7])
-        return (g[:, 2] > 0.0).astype(np.int64)
+        return self.xp.astype(g[:, 2] > 0.0, self.xp.int64)

@@ -62,4 +62,4 @@ class CodeTransitionTask(RLTask):
     def target_index(self) -> np.ndarray:
         """0 (regular) where g_z < 0, 1 (reversed) where g_z > 0, (n,); the kernels gate the dead band."""
         g = projected_gravity(self.env.sim.qpos[:, 3:7])
-        return (g[:, 2] > 0.0).astype(np.int64)
+        return self.xp.astype(g[:, 2] > 0.0, self.xp.int64)

@@ -88,6 +88,15 @@ def cfg_to_dict(cfg) -> dict:
     return json.loads(json.dumps(asdict(cfg), default=str))
 
 
+def device_resident(cfg: TrainCfg) -> TrainCfg:
+    """``cfg`` with an MJX backend's state kept on its device (``SimCfg.resident``): the task computes
+    there in torch and hands rsl-rl its tensors. The CPU backend's numpy state is unchanged."""
+    env = cfg.task.env
+    if env.sim.backend == "mujoco" or env.sim.backend == "mjx-jax":  # MJX-JAX: host state for now
+        return cfg
+    return replace(cfg, task=replace(cfg.task, env=replace(env, sim=replace(env.sim, resident=True))))
+
+
 def effective_ppo(ppo: PPOCfg, native_bf16: bool) -> PPOCfg:
     """``ppo`` with bf16 autocast kept only where the CPU runs bf16 natively."""
     return replace(ppo, use_mixed_precision=ppo.use_mixed_precision and native_bf16)

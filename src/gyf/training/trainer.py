@@ -29,7 +29,7 @@ from gyf.policy_store import read_torch_file
 from gyf.tasks.actions import NUM_ACTIONS, action_space_affine
 from gyf.tasks.registry import task_for
 from gyf.tasks.rl_task import RLTask
-from gyf.training.config import TrainCfg, cfg_to_dict, effective_ppo, rsl_rl_cfg
+from gyf.training.config import TrainCfg, cfg_to_dict, device_resident, effective_ppo, rsl_rl_cfg
 from gyf.training.vec_env import GyfVecEnv
 
 CHECKPOINT_LATEST = "model_latest.pt"
@@ -57,12 +57,13 @@ class TrainReport:
 
 
 def build(cfg: TrainCfg, seed_offset: int = 0) -> tuple[GyfVecEnv, PPO]:
+    cfg = device_resident(cfg)
     torch.set_num_threads(cfg.torch_threads)
     torch.manual_seed(cfg.seed + seed_offset)
     task = make_task(cfg, seed=cfg.seed + seed_offset)
     env = GyfVecEnv(task, cfg_to_dict(cfg))
     with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints both networks
-        alg = PPO.construct_algorithm(env.get_observations(), env, rsl_rl_cfg(cfg), "cpu")
+        alg = PPO.construct_algorithm(env.get_observations(), env, rsl_rl_cfg(cfg), env.device)
     return env, alg
 
 
@@ -109,8 +110,17 @@ def init_weights(alg: PPO, path: Path, init_std: float | None, action_space: str
             alg.get_policy().distribution.std_param.fill_(init_std)
 
 
+def native_bf16(device: str) -> bool:
+    """Whether ``device`` computes bf16 in hardware (a CPU with AVX-512 BF16 or AMX, a recent GPU)."""
+    if device.startswith("cuda"):
+        return torch.cuda.is_available() and torch.cuda.is_bf16_supported()
+    return torch.ops.mkldnn._is_mkldnn_bf16_supported()
+
+
 def train(cfg: TrainCfg, show_progress: bool = True) -> TrainReport:
-    cfg = replace(cfg, ppo=effective_ppo(cfg.ppo, torch.ops.mkldnn._is_mkldnn_bf16_supported()))
+    cfg = device_resident(cfg)
+    sim = cfg.task.env.sim
+    cfg = replace(cfg, ppo=effective_ppo(cfg.ppo, native_bf16(sim.device if sim.resident else "cpu")))
     log_dir = Path(cfg.log_dir)
     log_dir.mkdir(parents=True, exist_ok=True)
     start_it, env_steps, wall_before = 0, 0, 0.0
@@ -131,6 +141,7 @@ def train(cfg: TrainCfg, show_progress: bool = True) -> TrainReport:
     if curve.tell() == 0:
         curve_writer.writerow(CURVE_COLUMNS)
     batch = cfg.num_steps_per_env * env.num_envs
+    device_type = torch.device(env.device).type
     collect_total = update_total = 0.0
     seg_start = time.perf_counter()
     last_ckpt = seg_start
@@ -161,7 +172,7 @@ def train(cfg: TrainCfg, show_progress: bool = True) -> TrainReport:
             with torch.inference_mode():
                 for _ in range(cfg.num_steps_per_env):
                     # bf16 inference as in the update, where the CPU has bf16 units (2.4x faster on AMX)
-                    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.ppo.use_mixed_precision):
+                    with torch.autocast(device_type, dtype=torch.bfloat16, enabled=cfg.ppo.use_mixed_precision):
                         actions = alg.act(obs)
                     obs, reward, done, extras = env.step(actions)
                     alg.process_env_step(obs, reward, done, extras)
