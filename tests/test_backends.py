@@ -8,7 +8,6 @@ jit-compiles its step (cached on disk under ~/.cache/gyf/jax).
 import dataclasses
 import importlib.util
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,6 +21,7 @@ from gyf.tasks.fall_env import EnvCfg
 from gyf.tasks.modes import REGULAR
 from gyf.tasks.scenarios import get_scenario
 from gyf_cli import run_gyf
+from model_file_support import bare_robot, scale_masses, write
 
 WORLDS, SEED = 4, 3
 # 100 control steps of a drop: the fall, the impact and the settling, with domain randomization on
@@ -118,9 +118,26 @@ def test_a_missing_gpu_package_names_the_extra(monkeypatch):
         make_sim(SimCfg(num_envs=1, backend="mjx-warp"))
 
 
-def test_mjx_jax_refuses_a_model_file():
-    with pytest.raises(UserError, match="backend mjx-jax does not take a --model file yet"):
-        make_sim(SimCfg(num_envs=1, backend="mjx-jax"), SceneCfg(model_file=Path("go1.xml")))
+@pytest.mark.slow
+def test_mjx_jax_steps_the_robot_of_a_model_file(tmp_path):
+    """gyf's robot with every mass 10 % heavier, in the air, legs pulled back by PD for 5 steps: MJX-JAX
+    follows the CPU backend on the file's robot (1.4e-7 rad measured), far closer than gyf's own robot
+    does (3.6e-3 rad), so the contact-sensor-free model it steps is the file's."""
+    scene = SceneCfg(model_file=write(tmp_path, scale_masses(bare_robot(), 1.1)))
+
+    def joints_after_steps(backend: str, scene: SceneCfg) -> np.ndarray:
+        sim = make_sim(SimCfg(num_envs=2, nthread=1, backend=backend), scene)
+        qpos = np.tile(sim.model.qpos0, (2, 1))
+        qpos[:, 2], qpos[:, 7:19] = 1.0, REGULAR.q
+        qpos[1, 7:19] += 0.3
+        sim.set_state(np.arange(2), qpos, np.zeros((2, sim.model.nv)), np.tile(REGULAR.q, (2, 1)))
+        for _ in range(5):
+            sim.step(np.tile(REGULAR.q, (2, 1)))
+        return sim.qpos[:, 7:19].copy()
+
+    got, ref = joints_after_steps("mjx-jax", scene), joints_after_steps("mujoco", scene)
+    assert np.abs(got - ref).max() < 1e-5
+    assert np.abs(joints_after_steps("mujoco", SceneCfg()) - ref).max() > 1e-3
 
 
 @pytest.mark.parametrize(

@@ -10,9 +10,12 @@ import pytest
 
 from gyf.evaluation.bench import _drop_starts
 from gyf.evaluation.report.cells import ReproduceCfg, cell_key, plan_cells
+from gyf.evaluation.robustness import RobustnessCfg, plan
+from gyf.files import sha256_file
 from gyf.robot import go1_constants as c
 from gyf.robot.go1_model import SceneCfg, build_model, go1_xml
 from gyf.robot.model_file import ModelFileError, load_mjcf
+from gyf.runtime.sim_robot import SimGo1, SimRobotCfg
 from gyf.sim.batch_sim import BatchSim, SimCfg
 from gyf.sim.command import PDCommand
 from gyf.sim.randomization import RandomizationCfg, apply_randomization
@@ -20,27 +23,7 @@ from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.modes import REGULAR
 from gyf.tasks.scenarios import get_scenario
 from gyf_cli import run_gyf
-
-
-def bare_robot() -> ET.Element:
-    """gyf's MJCF without what gyf adds to a model file: actuators, sensors, light and floor."""
-    root = ET.fromstring(go1_xml(SceneCfg()))
-    for tag in ("actuator", "sensor"):
-        root.remove(root.find(tag))
-    world = root.find("worldbody")
-    world.remove(world.find("light"))
-    world.remove(world.find("geom[@name='floor']"))
-    return root
-
-
-def body(root: ET.Element, name: str) -> ET.Element:
-    return root.find(f".//body[@name='{name}']")
-
-
-def write(tmp_path, root: ET.Element, name: str = "go1.xml"):
-    path = tmp_path / name
-    path.write_text(ET.tostring(root, encoding="unicode"))
-    return path
+from model_file_support import bare_robot, body, scale_masses, write
 
 
 def same_layout(a: mujoco.MjModel, b: mujoco.MjModel) -> list[str]:
@@ -167,10 +150,7 @@ def test_a_capsule_trunk_is_simulated(tmp_path):
 
 
 def test_masses_scaled_by_10_percent_are_the_simulated_masses(tmp_path):
-    root = bare_robot()
-    for inertial in root.iter("inertial"):
-        inertial.set("mass", repr(1.1 * float(inertial.get("mass"))))
-    scene = SceneCfg(model_file=write(tmp_path, root))
+    scene = SceneCfg(model_file=write(tmp_path, scale_masses(bare_robot(), 1.1)))
     sim = BatchSim(SimCfg(num_envs=2, nthread=1), scene)
     ours = build_model()
     robot = slice(1, ours.nbody)
@@ -255,13 +235,24 @@ def test_a_missing_joint_is_one_line_naming_it(tmp_path):
     assert not (tmp_path / "eval").exists()  # refused before anything is written
 
 
-@pytest.mark.parametrize("command", [("render", "--out", "clip.mp4"), ("bench",), ("reproduce", "--out", "rep")])
-def test_render_bench_and_reproduce_refuse_a_bad_model_file_in_one_line(tmp_path, command):
+@pytest.mark.parametrize(
+    "command",
+    [
+        ("render", "--out", "clip.mp4"),
+        ("bench",),
+        ("reproduce", "--out", "rep"),
+        ("suite", "--out", "suite"),
+        ("robustness", "--out", "rob"),
+        ("train", "transition", "--log-dir", "train"),
+        ("deploy", "--out", "deploy"),
+    ],
+)
+def test_every_command_refuses_a_bad_model_file_in_one_line(tmp_path, command):
     root = bare_robot()
     root.find("worldbody").remove(body(root, "trunk"))
     r = run_gyf(*command, "--model", write(tmp_path, root), timeout=120)
     lines = r.stderr.strip().splitlines()
-    assert r.returncode != 0 and len(lines) == 1 and "has no trunk body" in lines[0]
+    assert r.returncode == 2 and len(lines) == 1 and "has no trunk body" in lines[0], lines
 
 
 def test_bench_steps_the_files_robot(tmp_path):
@@ -333,6 +324,54 @@ def test_gyf_eval_with_its_own_robot_as_model_file_gives_the_same_numbers(tmp_pa
     own.pop("wall_s"), file.pop("wall_s")
     assert own == file
     assert (tmp_path / "own/rollouts.csv").read_bytes() == (tmp_path / "file/rollouts.csv").read_bytes()
+
+
+def test_gyf_suite_with_its_own_robot_as_model_file_gives_the_same_tables(tmp_path):
+    path = write(tmp_path, bare_robot())
+    common = ("suite", "--controllers", "damping", "hold-regular", "--scenarios", "drop", "--rollouts", "2",
+              "--envs", "2", "--threads", "1")  # fmt: skip
+    for name, extra in (("own", ()), ("file", ("--model", path))):
+        r = run_gyf(*common, "--out", tmp_path / name, *extra, timeout=300)
+        assert r.returncode == 0, r.stderr
+    own, file = ((tmp_path / n / "results.md").read_bytes() for n in ("own", "file"))
+    assert own == file and b"| drop | hold-regular | 2 |" in own
+    key = json.loads((tmp_path / "file/cells/drop/damping/cell.json").read_text())
+    assert key["model"] == sha256_file(path)
+
+
+def test_robustness_cells_of_a_model_file_are_keyed_as_reproduces(tmp_path):
+    path = write(tmp_path, bare_robot())
+    cfg = RobustnessCfg(axes=("slope_deg",), model=path)
+    planned = plan(cfg)
+    assert len(planned) == 12 and all(c.scenario.scene.model_file == path for _, c in planned)
+    # The sweep's slope is set on the file's scene, not on a fresh one.
+    assert {c.scenario.scene.floor_slope_deg for _, c in planned} == {0, 5, 10, 20}
+    cell = planned[-1][1]
+    hashes = {n: "h" for n in cell.policies}
+    key = cell_key(cell, ReproduceCfg(model=path), hashes)
+    assert key["model"] == sha256_file(path) and key["condition"] == ["slope_deg", 20.0]
+    own = plan(RobustnessCfg(axes=("slope_deg",)))[-1][1]
+    assert {k: v for k, v in key.items() if k != "model"} == cell_key(own, ReproduceCfg(), hashes)
+
+
+def test_the_deployed_simulated_robot_steps_the_files_robot(tmp_path):
+    """gyf deploy's simulated Go1 on gyf's own robot from a file runs exactly as on gyf's model; on a robot
+    with heavier masses it runs the file's."""
+
+    def run(model_file):
+        robot = SimGo1(SimRobotCfg(seed=3, model_file=model_file))
+        robot.reset()
+        robot.command(robot.tick, REGULAR.q, np.full(12, c.KP_DEFAULT), np.full(12, c.KD_DEFAULT))
+        for _ in range(200):  # 1 s: the fall and the landing
+            robot.step()
+        return robot.sim.qpos[0].copy(), robot.result(), robot.sim.model.body_mass.copy()
+
+    own, same = run(None), run(write(tmp_path, bare_robot()))
+    np.testing.assert_array_equal(same[0], own[0])
+    assert same[1] == own[1]
+    heavy = run(write(tmp_path, scale_masses(bare_robot(), 1.1), "heavy.xml"))
+    np.testing.assert_array_equal(heavy[2][1:], 1.1 * own[2][1:])
+    assert not np.array_equal(heavy[0], own[0])
 
 
 def test_reproduce_cells_of_a_model_file_have_their_own_key(tmp_path):

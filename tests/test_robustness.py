@@ -1,14 +1,18 @@
-"""gyf robustness: the axes set what they say, and the sweep runs end to end and resumes."""
+"""gyf robustness: the axes set what they say, and the sweep runs end to end, resumes and takes a model file."""
 
+import json
 import re
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from gyf.evaluation.robustness import AXES, RobustnessCfg, plan, robustness
+from gyf.files import sha256_file
 from gyf.tasks.fall_env import EnvCfg
 from gyf.tasks.scenarios import get_scenario
 from gyf_cli import run_gyf
+from model_file_support import bare_robot, write
 
 
 def test_every_axis_has_four_points_or_more_and_its_nominal_among_them_or_between():
@@ -48,9 +52,17 @@ def test_the_sweep_writes_its_report_and_resumes(tmp_path):
     assert (tmp_path / "robustness_slope_deg.png").stat().st_size > 1000
     rows = (tmp_path / "robustness.csv").read_text().strip().splitlines()
     assert len(rows) == 1 + 4 * 3 and all(np.isfinite(float(x)) for x in rows[1].split(",")[4:7])
-    stamp = (tmp_path / "cells" / "slope_deg=20" / "drop" / "gyf" / "cell.json").stat().st_mtime_ns
+    cell = tmp_path / "cells" / "slope_deg=20" / "drop" / "gyf" / "cell.json"
+    stamp = cell.stat().st_mtime_ns
     robustness(cfg, show_progress=False)
-    assert (tmp_path / "cells" / "slope_deg=20" / "drop" / "gyf" / "cell.json").stat().st_mtime_ns == stamp
+    assert cell.stat().st_mtime_ns == stamp
+    # gyf's own robot from a file: every cell reruns under the file's key, to the same numbers.
+    csv = (tmp_path / "robustness.csv").read_bytes()
+    path = write(tmp_path, bare_robot())
+    text = robustness(replace(cfg, model=path), show_progress=False).read_text()
+    assert cell.stat().st_mtime_ns != stamp and json.loads(cell.read_text())["model"] == sha256_file(path)
+    assert (tmp_path / "robustness.csv").read_bytes() == csv
+    assert f"Robot model: `{path}` (sha256 `{sha256_file(path)[:12]}`), not gyf's." in text
 
 
 def test_an_unknown_axis_is_one_line(tmp_path):

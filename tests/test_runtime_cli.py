@@ -29,6 +29,7 @@ def test_export_guardian_prints_each_files_check(monkeypatch, tmp_path, capsys):
         (["deploy", "--guardian", "/nonexistent/g"], "not found"),
         (["deploy", "--scenario", "nope"], "unknown scenario"),
         (["deploy", "--rollouts", "0"], "--rollouts must be positive"),
+        (["deploy", "--robot", "go1", "--model", "go1.xml"], "--model is for the simulated robot (--robot sim)"),
         (["deploy", "plot", "/nonexistent/run.gyflog"], "not found"),
     ],
 )

@@ -23,6 +23,7 @@ from gyf.runtime.protocol import (
 )
 from gyf.runtime.runlog import FAULT_CODE, read_log
 from gyf.runtime.runtime import RuntimeCfg, run
+from model_file_support import bare_robot, scale_masses, write
 from runtime_support import exported, standing_state
 
 
@@ -144,6 +145,13 @@ def test_the_simulated_robot_runs_a_rollout_in_real_time(tmp_path):
     assert 1 in set(steps["choice"])  # the guardian handed the drop to the transition controller
     assert (steps["state_age_s"] < 0.02).mean() > 0.95  # fresh 200 Hz state nearly every step
     assert (tmp_path / "rollouts.csv").is_file() and (tmp_path / "summary.json").is_file()
+
+
+def test_the_simulated_robot_runs_the_robot_of_a_model_file(tmp_path):
+    path = write(tmp_path, scale_masses(bare_robot(), 1.1))
+    r = deploy_sim(exported()[0], "drop", 1, 0, None, tmp_path, RuntimeCfg(inference_deadline_s=0.5), model_file=path)
+    assert r.result.fault == "none" and r.sim_returncode == 0, r.result.message
+    assert r.summary["model"] == str(path) and r.summary["rollouts"] == 1 and r.summary["unstable"] == 0
 
 
 def test_a_simulated_robot_that_goes_silent_is_caught_and_fails_the_run(tmp_path):

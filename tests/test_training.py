@@ -13,6 +13,7 @@ from tensordict import TensorDict
 
 from gyf.controllers.policy import load_actor
 from gyf.errors import PolicyLoadError
+from gyf.files import sha256_file
 from gyf.policy_store import shipped_policy_path
 from gyf.robot import go1_constants as c
 from gyf.runtime.export import export_onnx
@@ -38,6 +39,7 @@ from gyf.tasks.transition import TransitionTask, TransitionTaskCfg
 from gyf.training.config import TRAIN_CFGS, PPOCfg, TrainCfg, effective_ppo
 from gyf.training.trainer import build, init_weights, train
 from gyf_cli import run_gyf
+from model_file_support import bare_robot, scale_masses, write
 
 TINY = TrainCfg(task=TransitionTaskCfg(env=training_env(8), episode_s=0.2), num_steps_per_env=6, max_iterations=2)
 
@@ -360,6 +362,54 @@ def test_resume_keeps_the_checkpoints_contact_model(trained, tmp_path):
     _, cfg, rest = train_default("transition", ["--resume", str(old), "--max-iterations", "5"])
     assert cfg.task.env.sim.impratio == 100.0 and cfg.resume == old and rest == ["--max-iterations", "5"]
     assert cfg.task.env.sim.nthread == 1 and not cfg.task.env.noise.enabled and cfg.task.env.randomization.enabled
+
+
+@pytest.fixture(scope="module")
+def trained_on_file(tmp_path_factory):
+    """TINY on gyf's own robot written to a file (``gyf train transition --model FILE``)."""
+    d = tmp_path_factory.mktemp("on_file")
+    path = write(d, bare_robot())
+    cfg = replace(TINY, task=replace(TINY.task, model_file=path), log_dir=d / "run")
+    return path, train(cfg, show_progress=False)
+
+
+def test_training_on_gyfs_own_robot_as_a_model_file_gives_the_same_weights(trained, trained_on_file):
+    path, report = trained_on_file
+    ours, theirs = (torch.load(r.checkpoint, weights_only=False) for r in (trained[1], report))
+    for part in ("actor_state_dict", "critic_state_dict"):
+        for k, v in ours[part].items():
+            assert torch.equal(theirs[part][k], v), (part, k)
+    recorded = json.loads((report.checkpoint.parent / "config.json").read_text())["task"]
+    assert recorded["model_file"] == str(path) and recorded["model_sha256"] == sha256_file(path)
+    assert theirs["train_cfg"]["task"]["model_sha256"] == sha256_file(path)
+    assert "model_sha256" not in ours["train_cfg"]["task"]
+
+
+def test_resume_keeps_the_checkpoints_model_file(trained, trained_on_file, tmp_path, capsys):
+    """As the contact model: a resumed run's model file is the checkpoint's; another file, gyf's model for
+    a file or a file for gyf's model, or the file edited since, is refused in one line."""
+    from gyf.cli import main
+    from gyf.cli.train import train_default
+
+    path, report = trained_on_file
+    ckpt = str(report.checkpoint)
+    _, cfg, _ = train_default("transition", ["--resume", ckpt])
+    assert cfg.task.model_file == path
+    other = write(tmp_path, scale_masses(bare_robot(), 1.1))
+    edited = tmp_path / "edited.pt"
+    state = torch.load(report.checkpoint, weights_only=False)
+    state["train_cfg"]["task"]["model_sha256"] = "0" * 64  # as if the file had changed since
+    torch.save(state, edited)
+    cases = [
+        (["--resume", ckpt, "--model", str(other)], f"not model file {str(other)!r}"),
+        (["--resume", str(edited)], f"was trained on model file {str(path)!r} (sha256 000000000000)"),
+        (["--resume", str(trained[1].checkpoint), "--model", str(path)], "was trained on gyf's model, not model file"),
+    ]
+    for args, needle in cases:
+        assert main(["train", "transition", *args, "--log-dir", str(tmp_path / "resumed")]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and needle in err[0] and "a resumed run keeps its model" in err[0], err
+    assert not (tmp_path / "resumed").exists()
 
 
 @pytest.mark.parametrize("limit_n,ends", [(10.0, True), (math.inf, False)])

@@ -1,4 +1,5 @@
-"""File fingerprints: what the report's cell keys and the deployment manifest compare (no torch here)."""
+"""File fingerprints: what the report's cell keys, a training run's model file and the deployment manifest
+compare (no torch here)."""
 
 from __future__ import annotations
 

@@ -9,7 +9,7 @@ from typing import Any, Literal
 
 import tyro
 
-from gyf.cli.checks import check_names, check_writable_dir, learned
+from gyf.cli.checks import check_model_file, check_names, check_writable_dir, learned
 from gyf.errors import UserError
 
 
@@ -86,6 +86,8 @@ class DeployCmd:
     """Foot contact above this force (default: the manifest's 1 N; the Go1's raw footForce needs its own, e.g. 20)."""
     stop_state_after_s: float | None = None
     """sim fault injection: the robot stops sending state after this long (the watchdog must catch it)."""
+    model: Path | None = None
+    """sim: another Go1's MJCF (joints named FR_hip_joint ... RL_calf_joint) to simulate instead of gyf's model."""
 
 
 @dataclass(frozen=True)
@@ -114,6 +116,9 @@ def run_deploy(cmd: DeployCmd) -> None:
         raise UserError(f"--rollouts must be positive, got {cmd.rollouts}")
     if cmd.robot == "sim":
         check_names("gyf", cmd.scenario)
+    elif cmd.model is not None:
+        raise UserError("--model is for the simulated robot (--robot sim)")
+    check_model_file(cmd.model)
     check_writable_dir(cmd.out)
     print(run_deploy_cmd(cmd))
 

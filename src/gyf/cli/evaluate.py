@@ -51,6 +51,9 @@ class SuiteCmd:
     """Its cells go to OUT/cells (reused when rerun, as gyf reproduce's), the table to OUT/results.md."""
     envs: int = 250
     threads: int = 2
+    model: Path | None = None
+    """Another Go1's MJCF (joints named FR_hip_joint ... RL_calf_joint) to simulate instead of gyf's model
+    (its sha256 is part of each cell's key)."""
 
 
 @dataclass(frozen=True)
@@ -191,8 +194,11 @@ def run_suite(cmd: SuiteCmd) -> None:
             check_names(c, sc)
     if cmd.rollouts <= 0 or cmd.envs <= 0 or cmd.threads <= 0:
         raise UserError("--rollouts, --envs and --threads must be positive")
+    check_model_file(cmd.model)
     check_writable_dir(cmd.out)
-    cfg = ReproduceCfg(rollouts=cmd.rollouts, seed=cmd.seed, out=cmd.out, envs=cmd.envs, threads=cmd.threads)
+    cfg = ReproduceCfg(
+        rollouts=cmd.rollouts, seed=cmd.seed, out=cmd.out, envs=cmd.envs, threads=cmd.threads, model=cmd.model
+    )
     out = suite(cfg, cmd.controllers, cmd.scenarios)
     print(out.read_text())
     print(f"wrote {out} and the cells in {cmd.out / 'cells'}")
@@ -251,6 +257,7 @@ def run_robustness(cfg) -> None:
     if cfg.rollouts <= 0 or cfg.envs <= 0 or cfg.threads <= 0:
         raise UserError("--rollouts, --envs and --threads must be positive")
     resolve_policies(cfg.policies)
+    check_model_file(cfg.model)
     check_writable_dir(Path(cfg.out))
     print(f"wrote {robustness(cfg)} with its figures and CSV in {cfg.out}")
 

@@ -20,6 +20,7 @@ import tyro
 
 from gyf.errors import ConfigError, UserError
 from gyf.sim.batch_sim import SimCfg
+from gyf.tasks.rl_task import TaskCfg
 
 
 def load_config(cls: type, path: Path, base: Any = None) -> Any:
@@ -79,38 +80,47 @@ def tyro_error_line(text: str) -> str:
     return "invalid arguments"
 
 
+def _field_path(t: Any, owner: type, field: str) -> tuple[str, ...] | None:
+    """The attribute path to ``owner.field`` (or a subclass's) inside config type ``t``; None if it holds none."""
+    if isinstance(t, type) and issubclass(t, owner):
+        return (field,)
+    if not dataclasses.is_dataclass(t):
+        return None
+    hints = typing.get_type_hints(t)
+    for f in dataclasses.fields(t):
+        found = _field_path(hints.get(f.name), owner, field)
+        if found:
+            return (f.name, *found)
+    return None
+
+
 def flag_for(cls: type, owner: type, field: str) -> str:
     """The flag that sets ``owner.field`` inside config ``cls`` (``--env.sim.action-delay-s``)."""
+    return _flag(_field_path(cls, owner, field) or (field,))
 
-    def walk(t: type, path: tuple[str, ...]) -> tuple[str, ...] | None:
-        if t is owner:
-            return (*path, field)
-        if not dataclasses.is_dataclass(t):
-            return None
-        hints = typing.get_type_hints(t)
-        for f in dataclasses.fields(t):
-            found = walk(hints.get(f.name), (*path, f.name))
-            if found:
-                return found
-        return None
 
-    path = walk(cls, ()) or (field,)
+def _flag(path: tuple[str, ...]) -> str:
     return "--" + ".".join(path).replace("_", "-")
 
 
-# Short flags for the simulation backend, wherever a command's config tree holds the SimCfg.
-SIM_ALIASES = ("backend", "device")
+# Short flags for fields deep in a command's config tree, wherever the tree holds their owner: the
+# simulation backend, and a training task's robot model (``gyf train NAME --model FILE``).
+ALIASES: dict[str, tuple[type, str]] = {
+    "backend": (SimCfg, "backend"),
+    "device": (SimCfg, "device"),
+    "model": (TaskCfg, "model_file"),
+}
 
 
 def expand_aliases(cls: type, argv: list[str]) -> list[str]:
-    """``--backend X`` -> ``--env.sim.backend X`` (or ``--task.env.sim.backend X``), likewise ``--device``."""
+    """``--backend X`` -> ``--env.sim.backend X`` (or ``--task.env.sim.backend X``), likewise ``--device``;
+    ``--model F`` -> ``--task.model-file F``. A command whose own field has the alias's name keeps it."""
     out = []
     for a in argv:
         flag, eq, value = a.partition("=")
-        name = flag.removeprefix("--")
-        if flag.startswith("--") and name in SIM_ALIASES:
-            a = flag_for(cls, SimCfg, name) + eq + value
-        out.append(a)
+        alias = ALIASES.get(flag.removeprefix("--")) if flag.startswith("--") else None
+        path = _field_path(cls, *alias) if alias else None
+        out.append(_flag(path) + eq + value if path else a)
     return out
 
 

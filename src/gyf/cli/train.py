@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-from gyf.cli.checks import check_checkpoint, check_names, check_writable_dir, learned
+from gyf.cli.checks import check_checkpoint, check_model_file, check_names, check_writable_dir, learned
 from gyf.cli.parsing import apply_config
 from gyf.errors import UserError
 
@@ -45,7 +45,7 @@ def train_tasks() -> tuple[str, ...]:
 
 def run_train(cfg) -> None:
     from gyf.tasks.scenarios import SCENARIOS
-    from gyf.training.checkpoints import check_init_checkpoint
+    from gyf.training.checkpoints import check_init_checkpoint, check_resume_model
     from gyf.training.trainer import train
 
     if cfg.max_iterations <= 0 or cfg.num_steps_per_env <= 0:
@@ -54,6 +54,9 @@ def run_train(cfg) -> None:
         raise UserError(f"unknown scenario {cfg.task.scenario!r} (choose from {', '.join(SCENARIOS)})")
     if cfg.resume is not None and not Path(cfg.resume).is_file():
         raise UserError(f"checkpoint {str(cfg.resume)!r} not found")
+    check_model_file(cfg.task.model_file)
+    if cfg.resume is not None:
+        check_resume_model(Path(cfg.resume), cfg.task.model_file)
     if cfg.init_from is not None:
         if cfg.resume is not None:
             raise UserError("--init-from starts a new run and --resume continues one: give one of them")

@@ -19,7 +19,15 @@ import numpy as np
 
 from gyf.errors import ConfigError
 from gyf.evaluation import plots
-from gyf.evaluation.report.cells import Cell, PolicyFiles, ReproduceCfg, resolve_policies, run_cells, summary
+from gyf.evaluation.report.cells import (
+    Cell,
+    PolicyFiles,
+    ReproduceCfg,
+    model_name,
+    resolve_policies,
+    run_cells,
+    summary,
+)
 from gyf.evaluation.report.markdown import md_table, write_csv
 from gyf.evaluation.report.paper import METHODS
 from gyf.evaluation.report.stats import clearly_lower
@@ -151,6 +159,8 @@ class RobustnessCfg:
     envs: int = 250
     threads: int = 2
     policies: PolicyFiles = field(default_factory=PolicyFiles)
+    model: Path | None = None
+    """Another Go1's MJCF to simulate instead of gyf's model (its sha256 is part of each cell's key)."""
 
     def __post_init__(self):
         known = [a.name for a in AXES]
@@ -168,7 +178,7 @@ def plan(cfg: RobustnessCfg) -> list[tuple[Axis, Cell]]:
     for axis in (known[a] for a in cfg.axes) if cfg.axes else AXES:
         for v in axis.values:
             for name in axis.scenarios:
-                sc, env = axis.apply(get_scenario(name), EnvCfg(), float(v))
+                sc, env = axis.apply(get_scenario(name, cfg.model), EnvCfg(), float(v))
                 for c in CONTROLLERS:
                     out.append((axis, Cell(c, sc, condition=(axis.name, float(v)), env=env)))
     return out
@@ -185,7 +195,7 @@ def _first_failure(points: list[tuple[float, dict, dict]]) -> str:
 def robustness(cfg: RobustnessCfg, show_progress: bool = True) -> Path:
     """Run (or read back) the sweep's cells and write ``DIR/robustness.md`` with its figures and CSVs."""
     rcfg = ReproduceCfg(rollouts=cfg.rollouts, seed=cfg.seed, out=cfg.out, envs=cfg.envs, threads=cfg.threads,
-                        policies=cfg.policies)  # fmt: skip
+                        policies=cfg.policies, model=cfg.model)  # fmt: skip
     files, _ = resolve_policies(cfg.policies)
     planned = plan(cfg)
     run_cells([c for _, c in planned], rcfg, files, {n: sha256_file(p) for n, p in files.items()}, show_progress)
@@ -197,6 +207,7 @@ def robustness(cfg: RobustnessCfg, show_progress: bool = True) -> Path:
         "(dotted line). Means with 95 % intervals (1.96 standard errors) under the physics protocol; a point's "
         "unstable rollouts are left out of its means and counted in `robustness.csv`.",
         "",
+        *([f"Robot model: {model_name(cfg.model)}, not gyf's.", ""] if cfg.model else []),
     ]
     for axis in dict.fromkeys(a for a, _ in planned):
         grid: dict[str, dict[str, dict]] = {label: {} for _, label in METRICS}

@@ -61,9 +61,10 @@ def reduction_table(summaries: list[dict], baseline: str = "damping") -> str:
 def suite(
     cfg: ReproduceCfg, controllers: tuple[str, ...], scenarios: tuple[str, ...], show_progress: bool = True
 ) -> Path:
-    """Run (or read back) the cells, write ``DIR/results.md`` and return its path."""
+    """Run (or read back) the cells (on ``cfg.model``'s robot where it names one), write ``DIR/results.md``
+    and return its path."""
     files, _ = resolve_policies(cfg.policies)
-    cells = [Cell(c, get_scenario(sc)) for sc in scenarios for c in controllers]
+    cells = [Cell(c, get_scenario(sc, cfg.model)) for sc in scenarios for c in controllers]
     run_cells(cells, cfg, files, {n: sha256_file(p) for n, p in files.items()}, show_progress)
     summaries = [summary(cfg, c.controller, c.scenario.name) for c in cells]
     out = cfg.out / "results.md"

@@ -200,10 +200,21 @@ def go1_xml(scene: SceneCfg = SceneCfg()) -> str:
 """
 
 
-def build_model(scene: SceneCfg = SceneCfg()) -> mujoco.MjModel:
-    """Compile the Go1 scene, with the robot of ``scene.model_file`` where one is given."""
+def scene_spec(scene: SceneCfg = SceneCfg()) -> mujoco.MjSpec:
+    """The Go1 scene uncompiled, with the robot of ``scene.model_file`` where one is given: a backend
+    edits it before compiling (``mjx_sim`` drops the contact sensors), whichever robot it holds."""
     if scene.model_file is not None:
-        from gyf.robot.model_file import model_from_file  # it builds on this module
+        from gyf.robot.model_file import spec_from_file  # it builds on this module
 
-        return model_from_file(scene.model_file, scene)
-    return mujoco.MjModel.from_xml_string(go1_xml(scene))
+        return spec_from_file(scene.model_file, scene)
+    return mujoco.MjSpec.from_string(go1_xml(scene))
+
+
+def build_model(scene: SceneCfg = SceneCfg()) -> mujoco.MjModel:
+    """Compile the Go1 scene (``scene_spec``); a model file's that does not compile is one line."""
+    spec = scene_spec(scene)
+    if scene.model_file is None:
+        return spec.compile()
+    from gyf.robot.model_file import compile_file_spec
+
+    return compile_file_spec(spec, scene.model_file)

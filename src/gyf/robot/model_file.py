@@ -1,5 +1,5 @@
 """Another Go1 model from an MJCF file: read it, find its parts by name, compare it with gyf's, and
-simulate it in gyf's scene (``model_from_file``, behind ``SceneCfg.model_file`` and ``--model FILE``).
+simulate it in gyf's scene (``spec_from_file``, behind ``SceneCfg.model_file`` and ``--model FILE``).
 
 Bodies and joints are found by the usual names (``FR_hip_joint`` ... ``RL_calf_joint``; the
 trunk as ``trunk`` or ``base``; each leg's ``{leg}_hip``, ``{leg}_thigh``, ``{leg}_calf``
@@ -336,8 +336,9 @@ def _robot(path: Path, robot_geom: mujoco.MjsDefault) -> tuple[mujoco.MjSpec, np
     return spec, limits
 
 
-def model_from_file(path: Path, scene: SceneCfg) -> mujoco.MjModel:
-    """gyf's scene (``scene``: a ``SceneCfg``, its ``model_file`` aside) with the robot of the MJCF at ``path``.
+def spec_from_file(path: Path, scene: SceneCfg) -> mujoco.MjSpec:
+    """gyf's scene (``scene``: a ``SceneCfg``, its ``model_file`` aside) with the robot of the MJCF at ``path``,
+    uncompiled (``go1_model.scene_spec``).
 
     A file that cannot be read as a Go1 is one ``ModelFileError`` line naming the problem."""
     bare = dataclasses.replace(scene, model_file=None)
@@ -373,7 +374,12 @@ def model_from_file(path: Path, scene: SceneCfg) -> mujoco.MjModel:
         out.add_actuator(**{**a, "forcerange": [-tau, tau]})
     for s in sensors:
         out.add_sensor(**s)
-    return _compile(out, f"model file {str(path)!r}")
+    return out
+
+
+def compile_file_spec(spec: mujoco.MjSpec, path: Path) -> mujoco.MjModel:
+    """``spec_from_file(path, ...)`` compiled; a failure is one ``ModelFileError`` line naming the file."""
+    return _compile(spec, f"model file {str(path)!r}")
 
 
 def _fields(el, names: tuple[str, ...]) -> dict:

@@ -42,10 +42,12 @@ def deploy_sim(
     noise: bool = True,
     stop_state_after_s: float | None = None,
     show_progress: bool = False,
+    model_file: Path | None = None,
 ) -> SimRun:
     """Start ``python -m gyf.runtime.sim_robot`` and run the runtime against it until its last rollout (or a fault).
 
-    ``show_progress``: a bar of the rollouts in real time (its refresh thread runs at 10 Hz, off the loop)."""
+    ``show_progress``: a bar of the rollouts in real time (its refresh thread runs at 10 Hz, off the loop);
+    ``model_file``: another Go1's MJCF for the simulated robot."""
     m = load_manifest(guardian_dir)
     robot = UdpRobot(0, ("127.0.0.1", 0))
     args = [
@@ -66,6 +68,7 @@ def deploy_sim(
     args += [] if noise else ["--no-noise"]
     args += [] if stop_state_after_s is None else ["--stop-state-after-s", str(stop_state_after_s)]
     args += [] if out is None else ["--out", str(out)]
+    args += [] if model_file is None else ["--model", str(model_file)]
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         line = proc.stdout.readline()  # "sim robot listening on 127.0.0.1:PORT"
@@ -127,6 +130,7 @@ def run_deploy_cmd(cmd) -> str:
             cmd.noise,
             cmd.stop_state_after_s,
             show_progress=True,
+            model_file=cmd.model,
         )
         result, summary = r.result, r.summary
     if not result.ok:

@@ -58,6 +58,7 @@ class SimRobotCfg:
     runtime_port: int = 9100  # where states go, on 127.0.0.1
     stop_state_after_s: float | None = None  # fault injection: go silent after this long of the first rollout
     out: Path | None = None
+    model_file: Path | None = None  # another Go1's MJCF to simulate instead of gyf's model
 
 
 def _small_rotation(rng: np.random.Generator, half_width: float) -> np.ndarray:
@@ -87,7 +88,7 @@ class SimGo1:
 
     def __init__(self, cfg: SimRobotCfg):
         self.cfg = cfg
-        self.sc = get_scenario(cfg.scenario)
+        self.sc = get_scenario(cfg.scenario, cfg.model_file)
         self.sim = BatchSim(SimCfg(num_envs=1, action_delay_s=0.0, nthread=1), self.sc.scene)
         self.kin = Kinematics(self.sc.scene)
         self.rng = np.random.default_rng(cfg.seed)
@@ -233,6 +234,7 @@ def _summary(rows: list[dict], cfg: SimRobotCfg, wall_s: float, max_lag_s: float
         "scenario": cfg.scenario,
         "rollouts": len(rows),
         "seed": cfg.seed,
+        "model": None if cfg.model_file is None else str(cfg.model_file),  # None: gyf's model
     }
     for k in METRIC_KEYS:
         v = np.array([r[k] for r in ok])
@@ -331,6 +333,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--runtime-port", type=int, default=9100)
     ap.add_argument("--stop-state-after-s", type=float, default=None)
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--model", type=Path, default=None)
     a = ap.parse_args(argv)
     cfg = SimRobotCfg(
         a.scenario,
@@ -342,6 +345,7 @@ def main(argv: list[str] | None = None) -> int:
         a.runtime_port,
         a.stop_state_after_s,
         a.out,
+        a.model,
     )
     summary = serve(cfg)
     print(json.dumps(summary), flush=True)

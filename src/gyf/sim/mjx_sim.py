@@ -29,7 +29,7 @@ import mujoco
 import numpy as np
 
 from gyf.errors import UserError
-from gyf.robot.go1_model import SENSED_BODIES, SceneCfg, go1_xml
+from gyf.robot.go1_model import SENSED_BODIES, SceneCfg, scene_spec
 from gyf.sim.batch_sim import SUBSTEPS, SimBase, SimCfg, Substeps
 
 # Model parameters that differ per simulation (domain randomization and the PD gains write them).
@@ -156,8 +156,6 @@ class JaxSim(_HostStateSim):
 
     def __init__(self, cfg: SimCfg, scene: SceneCfg = SceneCfg()):
         _require(cfg.backend, "jax", "mujoco.mjx")
-        if scene.model_file is not None:  # its model is rebuilt from gyf's MJCF, less the contact sensors
-            raise UserError("backend mjx-jax does not take a --model file yet (use mjx-warp or mujoco)")
         import jax
         import jax.numpy as jp
         from mujoco import mjx
@@ -242,8 +240,9 @@ class JaxSim(_HostStateSim):
 
 
 def _strip_contact_sensors(model: mujoco.MjModel, scene: SceneCfg) -> mujoco.MjModel:
-    """The scene's model with ``model``'s settings, less its contact sensors (MJX-JAX has none on bodies)."""
-    spec = mujoco.MjSpec.from_string(go1_xml(scene))
+    """The scene's model (gyf's robot or a model file's) with ``model``'s settings, less its contact sensors
+    (MJX-JAX has none on bodies)."""
+    spec = scene_spec(scene)
     for sensor in list(spec.sensors):
         if sensor.type == mujoco.mjtSensor.mjSENS_CONTACT:
             spec.delete(sensor)

@@ -11,6 +11,7 @@ types: ``training/vec_env.py`` adapts it to rsl-rl.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
+from pathlib import Path
 
 import numpy as np
 
@@ -51,6 +52,8 @@ class TaskCfg:
     scenario: str = "train"
     action_space: ActionSpace = "half_range"
     """How actions become joint targets (tasks/actions.py); recorded in every policy file."""
+    model_file: Path | None = None
+    """Another Go1's MJCF to train on instead of gyf's model (``--model FILE``)."""
 
 
 @dataclass
@@ -78,7 +81,7 @@ class RLTask:
 
     def __init__(self, cfg: TaskCfg, scales, seed: int):
         self.cfg = cfg
-        self.env = FallEnv(get_scenario(cfg.scenario), cfg.env, seed)
+        self.env = FallEnv(get_scenario(cfg.scenario, cfg.model_file), cfg.env, seed)
         self.n = cfg.env.sim.num_envs
         self.max_episode_length = int(round(cfg.episode_s / CONTROL_DT_S))
         sim = self.env.sim

@@ -8,6 +8,7 @@ import torch
 
 from gyf.controllers.policy import load_actor, policy_file_from_checkpoint
 from gyf.errors import UserError
+from gyf.files import sha256_file
 from gyf.policy_store import read_torch_file, shipped_policy_path
 from gyf.robot.go1_model import IMPRATIO
 
@@ -23,8 +24,23 @@ def saved_train_cfg(path: Path) -> dict:
     if not isinstance(data, dict) or "train_cfg" not in data:
         raise UserError(f"{str(path)!r} is not a training checkpoint")
     cfg = {k: v for k, v in data["train_cfg"].items() if k not in ("resume", "init_from", "init_std")}
-    cfg["task"] = migrate_task_cfg(cfg.get("task", {}))
+    task = migrate_task_cfg(cfg.get("task", {}))
+    cfg["task"] = {k: v for k, v in task.items() if k != "model_sha256"}  # a record of the run, not a setting
     return cfg
+
+
+def check_resume_model(path: Path, model_file: Path | None) -> None:
+    """A resumed run steps the model it was trained on: another model file, gyf's model instead of a file
+    (or the other way round), or the same file since edited, is one ``UserError`` line."""
+    task = _load(path)["train_cfg"].get("task", {})
+    was, now = task.get("model_sha256"), None if model_file is None else sha256_file(model_file)
+    if was != now:
+        trained = "gyf's model" if was is None else f"model file {task['model_file']!r} (sha256 {was[:12]})"
+        given = "gyf's model" if now is None else f"model file {str(model_file)!r} (sha256 {now[:12]})"
+        raise UserError(
+            f"checkpoint {str(path)!r} was trained on {trained}, not {given}: a resumed run keeps its model "
+            "(--init-from starts a new run from its weights)"
+        )
 
 
 # The environment fields a task config held flat before it embedded ``EnvCfg``.

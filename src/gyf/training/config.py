@@ -6,6 +6,7 @@ import json
 from dataclasses import asdict, dataclass, field, make_dataclass, replace
 from pathlib import Path
 
+from gyf.files import sha256_file
 from gyf.tasks.registry import TASKS, TaskSpec
 from gyf.tasks.rl_task import TaskCfg
 from gyf.tasks.transition import TransitionTaskCfg
@@ -86,6 +87,15 @@ TRAIN_CFGS: dict[str, type[TrainCfg]] = {name: _train_cfg_type(name, spec) for n
 def cfg_to_dict(cfg) -> dict:
     """A (nested) config dataclass as JSON-ready values, for checkpoints and logs."""
     return json.loads(json.dumps(asdict(cfg), default=str))
+
+
+def run_record(cfg: TrainCfg) -> dict:
+    """The config as config.json and the checkpoints record it; a model file's sha256 goes with its path
+    (``task.model_sha256``), so that a run resumed on an edited file is refused."""
+    out = cfg_to_dict(cfg)
+    if cfg.task.model_file is not None:
+        out["task"]["model_sha256"] = sha256_file(cfg.task.model_file)
+    return out
 
 
 def effective_ppo(ppo: PPOCfg, native_bf16: bool) -> PPOCfg:

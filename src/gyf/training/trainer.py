@@ -29,7 +29,7 @@ from gyf.policy_store import read_torch_file
 from gyf.tasks.actions import NUM_ACTIONS, action_space_affine
 from gyf.tasks.registry import task_for
 from gyf.tasks.rl_task import RLTask
-from gyf.training.config import TrainCfg, cfg_to_dict, effective_ppo, rsl_rl_cfg
+from gyf.training.config import TrainCfg, cfg_to_dict, effective_ppo, rsl_rl_cfg, run_record
 from gyf.training.vec_env import GyfVecEnv
 
 CHECKPOINT_LATEST = "model_latest.pt"
@@ -66,13 +66,14 @@ def build(cfg: TrainCfg, seed_offset: int = 0) -> tuple[GyfVecEnv, PPO]:
     return env, alg
 
 
-def save_checkpoint(path: Path, alg: PPO, cfg: TrainCfg, iteration: int, env_steps: int, wall_s: float) -> None:
+def save_checkpoint(path: Path, alg: PPO, record: dict, iteration: int, env_steps: int, wall_s: float) -> None:
+    """``record``: the run's ``run_record``."""
     state = alg.save()
     state.update(
         iter=iteration,
         env_steps=env_steps,
         wall_s=wall_s,
-        train_cfg=cfg_to_dict(cfg),
+        train_cfg=record,
         obs_dim=alg.actor.obs_dim,
         num_actions=NUM_ACTIONS,
     )
@@ -124,7 +125,8 @@ def train(cfg: TrainCfg, show_progress: bool = True) -> TrainReport:
         alg.load(loaded, None, strict=True)
     elif cfg.init_from is not None:
         init_weights(alg, Path(cfg.init_from), cfg.init_std, cfg.task.action_space)
-    (log_dir / "config.json").write_text(json.dumps(cfg_to_dict(cfg), indent=2) + "\n")
+    record = run_record(cfg)  # once: the model file's sha256 as the run began
+    (log_dir / "config.json").write_text(json.dumps(record, indent=2) + "\n")
     writer = SummaryWriter(log_dir=str(log_dir), flush_secs=30)
     curve = open(log_dir / "progress.csv", "a", newline="")
     curve_writer = csv.writer(curve)
@@ -214,7 +216,7 @@ def train(cfg: TrainCfg, show_progress: bool = True) -> TrainReport:
             now = time.perf_counter()
             due = now - last_ckpt >= 60.0 * cfg.checkpoint_every_min
             if due or it == cfg.max_iterations or stop["requested"]:
-                save_checkpoint(log_dir / CHECKPOINT_LATEST, alg, cfg, it, env_steps, wall)
+                save_checkpoint(log_dir / CHECKPOINT_LATEST, alg, record, it, env_steps, wall)
                 last_ckpt = now
             if stop["requested"]:
                 break
@@ -233,5 +235,5 @@ def train(cfg: TrainCfg, show_progress: bool = True) -> TrainReport:
         checkpoint=log_dir / CHECKPOINT_LATEST,
     )
     if done_its == 0:
-        save_checkpoint(log_dir / CHECKPOINT_LATEST, alg, cfg, it, env_steps, wall_before)
+        save_checkpoint(log_dir / CHECKPOINT_LATEST, alg, record, it, env_steps, wall_before)
     return report

@@ -39,6 +39,7 @@ from gyf.evaluation.report.cells import (
     ABLATION_POLICY,
     Cell,
     ReproduceCfg,
+    model_name,
     plan_cells,
     resolve_policies,
     run_cells,
@@ -110,11 +111,7 @@ def write_report(
         "",
         f"* rollouts per cell: **{cfg.rollouts}**, seed {cfg.seed}, {cfg.envs} environments per batch, "
         f"MuJoCo threads {cfg.threads}",
-        *(
-            [f"* robot model: `{shown_path(cfg.model)}` (sha256 `{sha256_file(cfg.model)[:12]}`), not gyf's"]
-            if cfg.model
-            else []
-        ),
+        *([f"* robot model: {model_name(cfg.model)}, not gyf's"] if cfg.model else []),
         f"* wall-clock of this invocation: {wall_s:.0f} s ({ran} cells run, {len(cells) - ran} read from `cells/`); "
         f"the cells' own run times add up to {cell_s:.0f} s",
         "",

@@ -5,7 +5,7 @@ Every pair is a cell, run once by ``run_rollouts`` into ``DIR/cells/<scenario>/<
 rollouts (the cell's reducers), so that a 5000-rollout report with its cells stays small enough
 to commit and resume from; ``cell.json`` is written last. A cell whose ``cell.json`` matches this
 run's key (rollouts, seed, envs, what is recorded, the sha256 of every policy file the cell
-loads) is read back, not rerun; after a code change delete ``DIR/cells`` to rerun.
+loads and of a ``--model`` file) is read back, not rerun; after a code change delete ``DIR/cells`` to rerun.
 """
 
 from __future__ import annotations
@@ -101,6 +101,11 @@ def shown_path(path: Path) -> str:
         return str(Path(path).resolve().relative_to(Path.cwd().resolve()))
     except ValueError:
         return str(path)
+
+
+def model_name(model: Path) -> str:
+    """A ``--model`` file as the reports name it: its path and the start of its sha256."""
+    return f"`{shown_path(model)}` (sha256 `{sha256_file(model)[:12]}`)"
 
 
 @dataclass(frozen=True)
