@@ -6,6 +6,7 @@ import json
 from dataclasses import asdict, dataclass, field, make_dataclass, replace
 from pathlib import Path
 
+from gyf.files import sha256_file
 from gyf.tasks.registry import TASKS, TaskSpec
 from gyf.tasks.rl_task import TaskCfg
 from gyf.tasks.transition import TransitionTaskCfg
@@ -95,6 +96,15 @@ def device_resident(cfg: TrainCfg) -> TrainCfg:
     if env.sim.backend == "mujoco" or env.sim.backend == "mjx-jax":  # MJX-JAX: host state for now
         return cfg
     return replace(cfg, task=replace(cfg.task, env=replace(env, sim=replace(env.sim, resident=True))))
+
+
+def run_record(cfg: TrainCfg) -> dict:
+    """The config as config.json and the checkpoints record it; a model file's sha256 goes with its path
+    (``task.model_sha256``), so that a run resumed on an edited file is refused."""
+    out = cfg_to_dict(cfg)
+    if cfg.task.model_file is not None:
+        out["task"]["model_sha256"] = sha256_file(cfg.task.model_file)
+    return out
 
 
 def effective_ppo(ppo: PPOCfg, native_bf16: bool) -> PPOCfg:
