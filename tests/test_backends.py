@@ -166,7 +166,7 @@ def test_one_ppo_iteration_on_each_mjx_backend(backend, tmp_path):
     assert (tmp_path / "model_latest.pt").is_file()
     sim = json.loads((tmp_path / "config.json").read_text())["task"]["env"]["sim"]
     assert sim["backend"] == backend
-    assert sim["resident"] is (backend == "mjx-warp")  # MuJoCo Warp trains with its state on the device
+    assert sim["resident"] is True  # the MJX backends train with their state on the device
 
 
 @pytest.mark.slow
@@ -210,17 +210,18 @@ def test_contact_records_match_the_cpu_backend_vector_for_vector(backend):
 
 
 @pytest.mark.slow
-def test_a_device_resident_task_computes_what_the_host_one_does():
-    """The recipe task on MuJoCo Warp with its state on the device (torch, as training runs it) against
-    the same engine with host numpy state: 20 steps of the same actions from the same starts (noise off,
-    so that both draw one host random stream), the same observations and rewards to float32 precision."""
+@pytest.mark.parametrize("backend", ["mjx-warp", "mjx-jax"])
+def test_a_device_resident_task_computes_what_the_host_one_does(backend):
+    """The recipe task with the backend's state on the device (torch, as training runs it) against the
+    same engine with host numpy state: 20 steps of the same actions from the same starts (noise off, so
+    that both draw one host random stream), the same observations and rewards to float32 precision."""
     import torch
 
     from gyf.tasks.observations import NoiseCfg
     from gyf.tasks.transition_code import CodeTransitionTask, CodeTransitionTaskCfg
 
     def task(resident: bool) -> CodeTransitionTask:
-        sim = SimCfg(num_envs=WORLDS, backend="mjx-warp", resident=resident, jacobian="sparse", impratio=10.0)
+        sim = SimCfg(num_envs=WORLDS, backend=backend, resident=resident, jacobian="sparse", impratio=10.0)
         cfg = CodeTransitionTaskCfg(env=EnvCfg(sim=sim, noise=NoiseCfg(enabled=False)))
         return CodeTransitionTask(cfg, seed=SEED)
 
@@ -237,6 +238,9 @@ def test_a_device_resident_task_computes_what_the_host_one_does():
         assert isinstance(out_d.reward, torch.Tensor) and isinstance(out_d.done, torch.Tensor)
         rewards_h.append(out_h.reward)
         rewards_d.append(out_d.reward.numpy())
-    np.testing.assert_allclose(out_d.obs.numpy(), out_h.obs, rtol=1e-3, atol=1e-3)
-    np.testing.assert_allclose(np.array(rewards_d), np.array(rewards_h), rtol=1e-3, atol=1e-5)
+    # The joint targets differ in their last float32 bit (clipped in float32 here, in float64 on the host
+    # path), and 20 steps of contacts grow that: MuJoCo Warp stays within 1e-3, MJX-JAX reached 5.4e-3.
+    tol = 1e-3 if backend == "mjx-warp" else 2e-2
+    np.testing.assert_allclose(out_d.obs.numpy(), out_h.obs, rtol=tol, atol=tol)
+    np.testing.assert_allclose(np.array(rewards_d), np.array(rewards_h), rtol=tol, atol=1e-5)
     assert np.abs(np.array(rewards_h)).max() > 0.01  # rewards that say something

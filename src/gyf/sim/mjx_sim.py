@@ -1,9 +1,13 @@
 """The MJX backends behind ``SimBase``: MuJoCo Warp ("mjx-warp") and MJX's JAX implementation ("mjx-jax").
 
-The state of record stays in host numpy arrays, as the CPU backend's views do, so that the tasks,
-rewards and metrics run unchanged: every control step copies the state, the step's controls and
-the per-simulation model parameters to the device, runs the SUBSTEPS physics steps there with
-their records, and copies the new state and the records back. Both engines compute in float32.
+Two ways to hold the state. By default (``WarpSim``, ``JaxSim``) it stays in host numpy arrays, as
+the CPU backend's views do, for evaluation's numpy controllers: every control step copies the
+state, the step's controls and the per-simulation model parameters to the device, runs the
+SUBSTEPS physics steps there with their records, and copies the new state and the records back.
+With ``SimCfg.resident`` (training sets it) it stays on the device instead, as torch tensors the
+tasks compute on in torch (``gyf.sim.arrays``): ``WarpDeviceSim`` holds views of Warp's own arrays,
+and ``JaxSim`` hands its tensors to JAX and back by DLPack, so nothing goes through the host per
+step. Both engines compute in float32.
 
 What differs from the CPU backend (measured in docs/simulation.md, "Backends"):
 
@@ -30,7 +34,7 @@ import numpy as np
 
 from gyf.errors import UserError
 from gyf.robot.go1_model import SENSED_BODIES, SceneCfg, scene_spec
-from gyf.sim.arrays import like
+from gyf.sim.arrays import like, zeros_like_ns
 from gyf.sim.batch_sim import SUBSTEPS, SimBase, SimCfg, Substeps
 
 # Model parameters that differ per simulation (domain randomization and the PD gains write them).
@@ -48,23 +52,28 @@ def _require(backend: str, *modules: str) -> None:
             raise UserError(f"backend {backend} needs {module}: install the extra with pip install -e '.[gpu]'")
 
 
-class _HostStateSim(SimBase):
-    """State and per-simulation parameters as host arrays, which each step copies to the engine and back."""
+class _OwnStateSim(SimBase):
+    """State and per-simulation parameters in arrays of its own (host numpy, or torch tensors on the
+    device where ``SimCfg.resident``), which each step hands to the engine and takes back."""
 
-    def __init__(self, cfg: SimCfg, scene: SceneCfg):
-        super().__init__(cfg, scene)
+    def __init__(self, cfg: SimCfg, scene: SceneCfg, ref=None):
+        super().__init__(cfg, scene, ref)
         m, n = self.model, self.n
-        self.qpos = np.tile(m.qpos0, (n, 1))
-        self.qvel = np.zeros((n, m.nv))
-        self.xpos = np.zeros((n, m.nbody, 3))
-        self.warmstart = np.zeros((n, m.nv))
-        self.ctrl = np.zeros((n, m.nu))
-        self._gain = np.repeat(m.actuator_gainprm[None], n, axis=0)  # (n, 12, 10)
-        self._bias = np.repeat(m.actuator_biasprm[None], n, axis=0)  # (n, 12, 10)
-        self.geom_friction = np.repeat(m.geom_friction[None], n, axis=0)  # (n, ngeom, 3)
-        self.geom_solref = np.repeat(m.geom_solref[None], n, axis=0)  # (n, ngeom, 2)
-        self.body_mass = np.repeat(m.body_mass[None], n, axis=0)  # (n, nbody)
-        self.body_ipos = np.repeat(m.body_ipos[None], n, axis=0)  # (n, nbody, 3)
+
+        def rows(a: np.ndarray):
+            return like(np.repeat(a[None], n, axis=0), self.ref)
+
+        self.qpos = rows(m.qpos0)  # (n, nq)
+        self.qvel = rows(np.zeros(m.nv))
+        self.xpos = rows(np.zeros((m.nbody, 3)))
+        self.warmstart = rows(np.zeros(m.nv))
+        self.ctrl = rows(np.zeros(m.nu))
+        self._gain = rows(m.actuator_gainprm)  # (n, 12, 10)
+        self._bias = rows(m.actuator_biasprm)  # (n, 12, 10)
+        self.geom_friction = rows(m.geom_friction)  # (n, ngeom, 3)
+        self.geom_solref = rows(m.geom_solref)  # (n, ngeom, 2)
+        self.body_mass = rows(m.body_mass)  # (n, nbody)
+        self.body_ipos = rows(m.body_ipos)  # (n, nbody, 3)
 
     def _params(self) -> dict[str, np.ndarray]:
         """The per-simulation model parameters by MuJoCo field name, (n, ...)."""
@@ -72,7 +81,7 @@ class _HostStateSim(SimBase):
         return dict(zip(PARAMS, own))
 
     def _reset_rows(self, ids: np.ndarray) -> None:
-        self.qpos[ids] = self.model.qpos0
+        self.qpos[ids] = like(self.model.qpos0, self.ref)
         self.qvel[ids] = 0.0
         self.warmstart[ids] = 0.0
         self.ctrl[ids] = 0.0
@@ -103,16 +112,24 @@ class _WarpEngine:
                 for name in ("sensordata", "cfrc_ext", "actuator_force")
             }
         self.lost = int(mjw.OverflowType.NEFC | mjw.OverflowType.BROADPHASE | mjw.OverflowType.NARROWPHASE)
+        self.scope = lambda: wp.ScopedDevice(self.device)
+
+    def share_torch_stream(self) -> None:
+        """Run Warp's kernels on torch's current stream of the device, so that what torch writes into
+        the shared arrays is ordered before each step and the records after it (CUDA; a no-op on the CPU)."""
+        if self.device.is_cuda:
+            stream = self.wp.stream_from_torch(self.wp.device_to_torch(self.device))
+            self.scope = lambda: self.wp.ScopedStream(stream)
 
     def forward(self) -> None:
-        with self.wp.ScopedDevice(self.device):
+        with self.scope():
             self.mjw.forward(self.m, self.d)
 
     def run(self) -> None:
         """SUBSTEPS physics steps with the controls in ``ctrl_seq``, each substep's records kept."""
         wp, d = self.wp, self.d
-        d.overflow.zero_()
-        with wp.ScopedDevice(self.device):
+        with self.scope():
+            d.overflow.zero_()
             for j in range(SUBSTEPS):
                 wp.copy(d.ctrl, self.ctrl_seq[j])
                 self.mjw.step(self.m, d)
@@ -120,7 +137,7 @@ class _WarpEngine:
                     wp.copy(buf[j], getattr(d, name))
 
 
-class WarpSim(_HostStateSim):
+class WarpSim(_OwnStateSim):
     """MuJoCo Warp (the engine MJX's "warp" implementation runs), one world per simulation."""
 
     def __init__(self, cfg: SimCfg, scene: SceneCfg = SceneCfg()):
@@ -178,6 +195,7 @@ class WarpDeviceSim(SimBase):
         model = SimBase.compiled_model(cfg, scene)
         n = cfg.num_envs
         self._engine = e = _WarpEngine(cfg, model, n)
+        e.share_torch_stream()
         view = e.wp.to_torch
         super().__init__(cfg, scene, torch.zeros(0, dtype=torch.float32, device=view(e.d.qpos).device), model)
         d, m = e.d, e.m
@@ -215,8 +233,11 @@ class WarpDeviceSim(SimBase):
         )
 
 
-class JaxSim(_HostStateSim):
-    """MJX's JAX implementation: one jitted call vmaps the worlds and scans the substeps."""
+class JaxSim(_OwnStateSim):
+    """MJX's JAX implementation: one jitted call vmaps the worlds and scans the substeps.
+
+    Its arrays are host numpy, or with ``SimCfg.resident`` torch tensors on the device, which JAX
+    reads and returns by DLPack (no copies through the host)."""
 
     def __init__(self, cfg: SimCfg, scene: SceneCfg = SceneCfg()):
         _require(cfg.backend, "jax", "mujoco.mjx")
@@ -224,7 +245,13 @@ class JaxSim(_HostStateSim):
         import jax.numpy as jp
         from mujoco import mjx
 
-        super().__init__(cfg, scene)
+        ref = None
+        if cfg.resident:
+            import torch
+
+            ref = torch.zeros(0, dtype=torch.float32, device=cfg.device)
+            self._to_jax, self._from_jax = (lambda x: jax.dlpack.from_dlpack(x.contiguous())), torch.from_dlpack
+        super().__init__(cfg, scene, ref)
         if jax.config.jax_compilation_cache_dir is None:  # compiles are cached on disk, as Warp's kernels are
             cache = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "gyf" / "jax"
             jax.config.update("jax_compilation_cache_dir", str(cache))
@@ -273,33 +300,35 @@ class JaxSim(_HostStateSim):
         self._xpos = jax.jit(jax.vmap(forward))
         self._start()
 
-    def _put(self, x: np.ndarray):
+    def _to_jax(self, x: np.ndarray):
         """x on the device in JAX's float (float32 unless JAX_ENABLE_X64 is set)."""
         return self._jax.device_put(np.asarray(x, dtype=self._jax.dtypes.canonicalize_dtype(np.float64)), self._device)
 
+    def _from_jax(self, x) -> np.ndarray:
+        return np.asarray(x, dtype=np.float64)
+
     def _device_params(self) -> dict:
-        return {k: self._put(v) for k, v in self._params().items()}
+        return {k: self._to_jax(v) for k, v in self._params().items()}
 
     def _forward(self, ids: np.ndarray) -> None:
-        self.xpos[:] = np.asarray(self._xpos(self._device_params(), self._put(self.qpos), self._put(self.qvel)))
+        self.xpos[:] = self._from_jax(
+            self._xpos(self._device_params(), self._to_jax(self.qpos), self._to_jax(self.qvel))
+        )
 
     def _substeps(self, ctrl: np.ndarray) -> Substeps:
+        put = self._to_jax
         state, rec = self._rollout(
-            self._device_params(),
-            self._put(self.qpos),
-            self._put(self.qvel),
-            self._put(self.warmstart),
-            self._put(ctrl),
+            self._device_params(), put(self.qpos), put(self.qvel), put(self.warmstart), put(ctrl)
         )
-        self.qpos[:], self.qvel[:], self.warmstart[:], self.xpos[:] = (np.asarray(x) for x in state)
+        self.qpos[:], self.qvel[:], self.warmstart[:], self.xpos[:] = (self._from_jax(x) for x in state)
         self.ctrl[:] = ctrl[:, -1]
-        sensor, contact, torque, ground = (np.asarray(x, dtype=np.float64) for x in rec)
+        sensor, contact, torque, ground = (self._from_jax(x) for x in rec)
         return Substeps(
             body_acc_w=sensor.reshape(self.n, SUBSTEPS, B, 3),
             ground_contact_w=ground,
             contact_w=contact,
             torque=torque,
-            warned=np.zeros(self.n, dtype=bool),
+            warned=zeros_like_ns(self.n, self.ref, self.xp.bool),
         )
 
 
@@ -320,6 +349,4 @@ def make_mjx_sim(cfg: SimCfg, scene: SceneCfg = SceneCfg()) -> SimBase:
     """The MJX backend ``cfg.backend`` names (its device-resident form where ``cfg.resident``)."""
     if cfg.backend == "mjx-warp":
         return WarpDeviceSim(cfg, scene) if cfg.resident else WarpSim(cfg, scene)
-    if cfg.resident:
-        raise UserError("backend mjx-jax keeps its state on the host for now (use mjx-warp to train on the device)")
     return JaxSim(cfg, scene)

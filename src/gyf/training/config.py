@@ -93,7 +93,7 @@ def device_resident(cfg: TrainCfg) -> TrainCfg:
     """``cfg`` with an MJX backend's state kept on its device (``SimCfg.resident``): the task computes
     there in torch and hands rsl-rl its tensors. The CPU backend's numpy state is unchanged."""
     env = cfg.task.env
-    if env.sim.backend == "mujoco" or env.sim.backend == "mjx-jax":  # MJX-JAX: host state for now
+    if env.sim.backend == "mujoco":
         return cfg
     return replace(cfg, task=replace(cfg.task, env=replace(env, sim=replace(env.sim, resident=True))))
 
