@@ -18,6 +18,7 @@ from gyf.tasks.rewards import (
     smooth_torque,
     stable_mode_bonus,
     standing_height,
+    standing_height_wide,
     standing_orientation,
     transition_gravity_angle,
     transition_gravity_distance,
@@ -153,6 +154,9 @@ def test_standing_orientation_and_height_rewards():
     np.testing.assert_allclose(standing_orientation(ctx(gravity_b=g)), [0.25, 1.0, 0.0])
     h = ctx(height_m=np.array([0.28, 0.456, 0.6]), target_height_m=np.full(3, 0.456))
     np.testing.assert_allclose(standing_height(h), [np.exp(-1.76), 1.0, 1.0])  # capped at the target
+    # The straight stance (0.582 m) from 0.382 m: 0.2 m short.
+    short = ctx(height_m=np.array([0.382, 0.582]), target_height_m=np.full(2, 0.582))
+    np.testing.assert_allclose(standing_height_wide(short), [np.exp(-2.0 / 3.0), 1.0])
 
 
 def test_code_kernels_reward_the_mode_the_trunk_faces_and_switch_off_in_the_dead_band():

@@ -173,11 +173,25 @@ def standing_orientation(ctx: RewardContext) -> np.ndarray:
 STANDING_HEIGHT_SCALE_M = 0.1  # the regular mode's 0.18 m shortfall scores exp(-1.8) = 0.17
 
 
-def standing_height(ctx: RewardContext) -> np.ndarray:
-    """exp(-(h_m - min(h, h_m)) / 0.1 m) in (0, 1]: 1 at or above the target trunk height."""
+def _height_kernel(ctx: RewardContext, scale_m: float) -> np.ndarray:
     xp = xp_of(ctx.height_m)
     shortfall = ctx.target_height_m - xp.minimum(ctx.height_m, ctx.target_height_m)
-    return xp.exp(-shortfall / STANDING_HEIGHT_SCALE_M)
+    return xp.exp(-shortfall / scale_m)
+
+
+def standing_height(ctx: RewardContext) -> np.ndarray:
+    """exp(-(h_m - min(h, h_m)) / 0.1 m) in (0, 1]: 1 at or above the target trunk height."""
+    return _height_kernel(ctx, STANDING_HEIGHT_SCALE_M)
+
+
+# Three times wider: a trunk 0.2 m short of the straight stance (where run S5 settled) still has
+# half the pull at its height (slope exp(-0.67) / 0.3 against exp(-2) / 0.1 per metre).
+STANDING_HEIGHT_WIDE_SCALE_M = 0.3
+
+
+def standing_height_wide(ctx: RewardContext) -> np.ndarray:
+    """exp(-(h_m - min(h, h_m)) / 0.3 m) in (0, 1]: ``standing_height`` with a pull that reaches further down."""
+    return _height_kernel(ctx, STANDING_HEIGHT_WIDE_SCALE_M)
 
 
 def balance_angular_velocity(ctx: RewardContext) -> np.ndarray:
@@ -272,6 +286,7 @@ TERMS = {
         stable_mode_bonus,
         standing_orientation,
         standing_height,
+        standing_height_wide,
         balance_angular_velocity,
         balance_front_feet_contact,
         balance_hind_feet_air,
