@@ -244,3 +244,9 @@ def test_a_device_resident_task_computes_what_the_host_one_does(backend):
     np.testing.assert_allclose(out_d.obs.numpy(), out_h.obs, rtol=tol, atol=tol)
     np.testing.assert_allclose(np.array(rewards_d), np.array(rewards_h), rtol=tol, atol=1e-5)
     assert np.abs(np.array(rewards_h)).max() > 0.01  # rewards that say something
+    # On to the ball strike of the crouched starts at 1 s (step 50), on the device alone.
+    launched = False
+    for _ in range(40):
+        out_d = dev.step(torch.zeros(WORLDS, 12))
+        launched |= bool((~dev.env.ball_gone).any())
+    assert launched and torch.isfinite(out_d.obs).all() and torch.isfinite(out_d.reward).all()
