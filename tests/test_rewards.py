@@ -9,6 +9,7 @@ from gyf.tasks.rewards import (
     balance_angular_velocity,
     balance_front_feet_contact,
     balance_hind_feet_air,
+    code_standing_height,
     safety_base_acc,
     safety_base_jerk,
     safety_contact_force_z,
@@ -157,6 +158,8 @@ def test_standing_orientation_and_height_rewards():
     # The straight stance (0.582 m) from 0.382 m: 0.2 m short.
     short = ctx(height_m=np.array([0.382, 0.582]), target_height_m=np.full(2, 0.582))
     np.testing.assert_allclose(standing_height_wide(short), [np.exp(-2.0 / 3.0), 1.0])
+    code = ctx(height_m=np.array([0.28, 0.56, 0.7]))
+    np.testing.assert_allclose(code_standing_height(code), [np.exp(0.28) - 1, np.exp(0.56) - 1, np.exp(0.56) - 1])
 
 
 def test_code_kernels_reward_the_mode_the_trunk_faces_and_switch_off_in_the_dead_band():

@@ -194,6 +194,16 @@ def standing_height_wide(ctx: RewardContext) -> np.ndarray:
     return _height_kernel(ctx, STANDING_HEIGHT_WIDE_SCALE_M)
 
 
+CODE_STAND_HEIGHT_CAP_M = 0.56  # [CODE] go1_stand's max_height term (sheet 5.2)
+
+
+def code_standing_height(ctx: RewardContext) -> np.ndarray:
+    """exp(min(h, 0.56 m)) - 1, the official standing policy's height reward: a pull that never fades
+    below the cap (slope e^h, 1.3-1.75 per metre), unlike the kernels above."""
+    xp = xp_of(ctx.height_m)
+    return xp.exp(xp.minimum(ctx.height_m, CODE_STAND_HEIGHT_CAP_M)) - 1.0
+
+
 def balance_angular_velocity(ctx: RewardContext) -> np.ndarray:
     """||omega_b||^2 of the trunk (rad²/s²): wobbling and hopping."""
     return (ctx.ang_vel_b**2).sum(axis=-1)
@@ -287,6 +297,7 @@ TERMS = {
         standing_orientation,
         standing_height,
         standing_height_wide,
+        code_standing_height,
         balance_angular_velocity,
         balance_front_feet_contact,
         balance_hind_feet_air,

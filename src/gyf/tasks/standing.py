@@ -48,6 +48,7 @@ class StandingRewardScales:
     standing_orientation: float = 2.0
     standing_height: float = 1.0
     standing_height_wide: float = 0.0  # off by default: the wider pull, to A/B against standing_height
+    code_standing_height: float = 0.0  # off by default: the official code's unfading height pull
     stable_mode_bonus: float = 1.0
     transition_joint_distance: float = -0.05
     # On two point feet the pitch can only be balanced by stepping and hopping: keep those cheap.
