@@ -25,6 +25,7 @@ import numpy as np
 from mujoco import batch as mjbatch
 
 from gyf.evaluation.runner import run_rollouts
+from gyf.sim.arrays import like
 from gyf.sim.batch_sim import CONTROL_DT_S, SUBSTEPS, Backend, SimCfg, make_sim
 from gyf.tasks.fall_env import EnvCfg
 from gyf.tasks.kinematics import Kinematics
@@ -139,15 +140,17 @@ class BackendBenchResult:
 def sim_throughput(cfg: SimCfg, steps: int, seed: int) -> float:
     """Physics substeps/s of ``SimBase.step`` alone on drop starts, the PD holding the regular pose.
 
-    A first step before the clock starts compiles what the backend compiles."""
+    A first step before the clock starts compiles what the backend compiles; reading one state
+    value at the end waits for a GPU's queued steps."""
     _, st = _drop_starts(cfg.num_envs, seed, None)
     sim = make_sim(cfg, get_scenario("drop").scene)
     sim.set_state(np.arange(cfg.num_envs), st.qpos, st.qvel, st.q_target)
-    action = np.tile(REGULAR.q, (cfg.num_envs, 1))
+    action = like(np.tile(REGULAR.q, (cfg.num_envs, 1)), sim.ref)
     sim.step(action)
     t0 = time.perf_counter()
     for _ in range(steps):
         sim.step(action)
+    float(sim.qpos[0, 0])
     return cfg.num_envs * steps * SUBSTEPS / (time.perf_counter() - t0)
 
 
@@ -165,10 +168,11 @@ def train_throughput(sim: SimCfg, seed: int, iterations: int) -> float:
 def backend_bench(
     backend: Backend, device: str, num_envs: int, seed: int = 0, nthread: int = 2, iterations: int = 2
 ) -> BackendBenchResult:
-    """``backend`` on ``device`` against the CPU backend on ``nthread`` threads, ``num_envs`` environments each."""
+    """``backend`` on ``device`` (its state on the device, as training runs it) against the CPU backend on
+    ``nthread`` threads, ``num_envs`` environments each."""
     steps = _drop_steps()
     base = dataclasses.replace(training_env(num_envs).sim, nthread=nthread)
-    other = dataclasses.replace(base, backend=backend, device=device)
+    other = dataclasses.replace(base, backend=backend, device=device, resident=True)
     return BackendBenchResult(
         physics_substeps_per_s=sim_throughput(other, steps, seed),
         cpu_physics_substeps_per_s=sim_throughput(base, steps, seed),
