@@ -74,6 +74,9 @@ class SimCfg:
     float32 (docs/simulation.md, "Backends")."""
     device: str = "cpu"
     """Where an MJX backend runs: "cpu" or "cuda[:N]". The "mujoco" backend runs on the CPU only."""
+    cuda_graph: bool = True
+    """MuJoCo Warp on a CUDA device: replay each control step's kernels as one CUDA graph (captured at
+    the first step) instead of launching them one by one. No effect elsewhere."""
     resident: bool = False
     """MJX backends: keep the state, the records and everything the task computes from them on the
     device as torch tensors (float32), with no copy to the host per step. Training sets it; evaluation

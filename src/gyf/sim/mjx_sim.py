@@ -112,13 +112,16 @@ class _WarpEngine:
                 for name in ("sensordata", "cfrc_ext", "actuator_force")
             }
         self.lost = int(mjw.OverflowType.NEFC | mjw.OverflowType.BROADPHASE | mjw.OverflowType.NARROWPHASE)
+        self.stream = None  # Warp's own stream of the device, unless share_torch_stream
         self.scope = lambda: wp.ScopedDevice(self.device)
+        self.capture = cfg.cuda_graph and self.device.is_cuda
+        self.graph = None
 
     def share_torch_stream(self) -> None:
         """Run Warp's kernels on torch's current stream of the device, so that what torch writes into
         the shared arrays is ordered before each step and the records after it (CUDA; a no-op on the CPU)."""
         if self.device.is_cuda:
-            stream = self.wp.stream_from_torch(self.wp.device_to_torch(self.device))
+            self.stream = stream = self.wp.stream_from_torch(self.wp.device_to_torch(self.device))
             self.scope = lambda: self.wp.ScopedStream(stream)
 
     def forward(self) -> None:
@@ -126,7 +129,21 @@ class _WarpEngine:
             self.mjw.forward(self.m, self.d)
 
     def run(self) -> None:
-        """SUBSTEPS physics steps with the controls in ``ctrl_seq``, each substep's records kept."""
+        """SUBSTEPS physics steps with the controls in ``ctrl_seq``, each substep's records kept.
+
+        On a CUDA device the first call runs the kernels one by one (loading them) and then records
+        them as one CUDA graph, which every later call replays: one launch per control step."""
+        wp = self.wp
+        if self.graph is not None:
+            wp.capture_launch(self.graph, stream=self.stream)
+            return
+        self._launch()
+        if self.capture:
+            with wp.ScopedCapture(device=self.device, stream=self.stream) as cap:
+                self._launch()  # recorded, not run
+            self.graph = cap.graph
+
+    def _launch(self) -> None:
         wp, d = self.wp, self.d
         with self.scope():
             d.overflow.zero_()
