@@ -39,10 +39,31 @@ def like(value, ref):
     return xp.asarray(value, dtype=dtype, device=device_of(ref))
 
 
+_CONSTS: dict[tuple, tuple] = {}
+
+
+def const(value, ref):
+    """A constant that lives as long as the program (a module-level array, a class attribute) as ``like``
+    gives it, made once per device and dtype: hot paths then copy nothing from the host per call (a
+    copy from pageable host memory to a GPU waits for it). Unchanged for a numpy ``ref``."""
+    if isinstance(ref, np.ndarray):
+        return value
+    key = (id(value), str(device_of(ref)), ref.dtype)
+    hit = _CONSTS.get(key)
+    if hit is None or hit[0] is not value:
+        hit = _CONSTS[key] = (value, like(value, ref))
+    return hit[1]
+
+
+def full_ns(shape, fill, ref, dtype=None):
+    """``shape`` filled with ``fill`` in ``ref``'s namespace, device and (by default) dtype."""
+    xp = xp_of(ref)
+    return xp.full(shape, fill, dtype=ref.dtype if dtype is None else dtype, device=device_of(ref))
+
+
 def zeros_like_ns(shape, ref, dtype=None):
     """Zeros of ``shape`` in ``ref``'s namespace, device and (by default) dtype."""
-    xp = xp_of(ref)
-    return xp.zeros(shape, dtype=ref.dtype if dtype is None else dtype, device=device_of(ref))
+    return full_ns(shape, 0, ref, dtype)
 
 
 def copy(x):

@@ -31,13 +31,14 @@ from mujoco import batch as mjbatch
 from gyf.errors import ConfigError
 from gyf.robot import go1_constants as c
 from gyf.robot.go1_model import BALL_PARK_POS, IMPRATIO, PHYSICS_DT_S, SENSED_BODIES, SceneCfg, build_model
-from gyf.sim.arrays import device_of, like, xp_of, zeros_like_ns
+from gyf.sim.arrays import const, device_of, full_ns, like, xp_of, zeros_like_ns
 
 CONTROL_DT_S = 0.02  # [PAPER] 50 Hz controllers
 ACTION_DELAY_S = 0.02  # [PAPER] 20 ms motor delay
 SUBSTEPS = round(CONTROL_DT_S / PHYSICS_DT_S)
 # A simulation whose speed passes this has blown up even without a MuJoCo warning.
 DIVERGED_QVEL = 1.0e3
+BALL_QUAT = np.array([1.0, 0.0, 0.0, 0.0])  # the ball's orientation wherever it is put
 Jacobian = Literal["auto", "dense", "sparse"]
 Backend = Literal["mujoco", "mjx-warp", "mjx-jax"]
 BACKENDS: tuple[Backend, ...] = get_args(Backend)
@@ -179,19 +180,20 @@ class SimBase:
         self.model = m = self.compiled_model(cfg, scene) if model is None else model
         self.nbody = m.nbody
         # Per-simulation nominal PD gains (randomized per episode), (n, 12).
-        self.kp = zeros_like_ns((self.n, c.NUM_JOINTS), self.ref) + c.KP_DEFAULT
-        self.kd = zeros_like_ns((self.n, c.NUM_JOINTS), self.ref) + c.KD_DEFAULT
+        self.kp = full_ns((self.n, c.NUM_JOINTS), c.KP_DEFAULT, self.ref)
+        self.kd = full_ns((self.n, c.NUM_JOINTS), c.KD_DEFAULT, self.ref)
 
         self.delay_substeps = int(round(delay_substeps))
         # Action history at control rate; slot 0 is the newest.
         self._history_len = math.ceil(self.delay_substeps / SUBSTEPS) + 1
         self._actions = zeros_like_ns((self._history_len, self.n, c.NUM_JOINTS), self.ref)
-        self._kp_scales = zeros_like_ns((self._history_len, self.n), self.ref) + 1.0
-        self._kd_scales = zeros_like_ns((self._history_len, self.n), self.ref) + 1.0
+        self._kp_scales = full_ns((self._history_len, self.n), 1.0, self.ref)
+        self._kd_scales = full_ns((self._history_len, self.n), 1.0, self.ref)
         # Substep j of a step uses the action issued at (j - delay) substeps.
         self._ctrl_slot = np.array([math.ceil((self.delay_substeps - j) / SUBSTEPS) for j in range(SUBSTEPS)])
         self._ctrl = zeros_like_ns((self.n, SUBSTEPS, c.NUM_JOINTS), self.ref)
         self._all = xp.arange(self.n, device=device_of(self.ref))
+        self._qpos0 = like(m.qpos0, self.ref)
 
         self.trunk_id = m.body("trunk").id
         # The model's own trunk inertial (a --model file's need not be gyf's): randomization's nominal.
@@ -224,14 +226,17 @@ class SimBase:
 
     def _start(self) -> None:
         """Every simulation at the model defaults with nominal gains; a backend calls it last in ``__init__``."""
-        ones = zeros_like_ns(self.n, self.ref) + 1.0
+        ones = full_ns(self.n, 1.0, self.ref)
         self.reset_default(self._all)
         self._apply_gains(self._all, ones, ones)
 
     # --- engine -----------------------------------------------------------------
     def _reset_rows(self, ids: np.ndarray) -> None:
         """Simulations ``ids`` back to the model defaults (qpos0, at rest, no warm start)."""
-        raise NotImplementedError
+        self.qpos[ids] = self._qpos0
+        self.qvel[ids] = 0.0
+        self.warmstart[ids] = 0.0
+        self.ctrl[ids] = 0.0
 
     def _forward(self, ids: np.ndarray) -> None:
         """Recompute the derived quantities (``xpos``) of simulations ``ids`` from their state."""
@@ -269,15 +274,15 @@ class SimBase:
     def park_ball(self, ids: np.ndarray) -> None:
         """Take the ball out of the scene for simulations ``ids``."""
         a, v = self.ball_qpos_adr, self.ball_qvel_adr
-        self.qpos[ids, a : a + 3] = like(BALL_PARK_POS, self.ref)
-        self.qpos[ids, a + 3 : a + 7] = like(np.array([1.0, 0.0, 0.0, 0.0]), self.ref)
+        self.qpos[ids, a : a + 3] = const(BALL_PARK_POS, self.ref)
+        self.qpos[ids, a + 3 : a + 7] = const(BALL_QUAT, self.ref)
         self.qvel[ids, v : v + 6] = 0.0
 
     def launch_ball(self, ids: np.ndarray, pos_w: np.ndarray, vel_w: np.ndarray) -> None:
         """Put the ball at pos_w (k, 3) flying at vel_w (k, 3) in simulations ``ids``."""
         a, v = self.ball_qpos_adr, self.ball_qvel_adr
         self.qpos[ids, a : a + 3] = like(pos_w, self.ref)
-        self.qpos[ids, a + 3 : a + 7] = like(np.array([1.0, 0.0, 0.0, 0.0]), self.ref)
+        self.qpos[ids, a + 3 : a + 7] = const(BALL_QUAT, self.ref)
         self.qvel[ids, v : v + 3] = like(vel_w, self.ref)
         self.qvel[ids, v + 3 : v + 6] = 0.0
 
@@ -302,7 +307,7 @@ class SimBase:
         """
         xp, ref = self.xp, self.ref
         self._actions = xp.roll(self._actions, 1, axis=0)
-        self._actions[0] = xp.clip(like(action, ref), like(c.TARGET_LOWER_RAD, ref), like(c.TARGET_UPPER_RAD, ref))
+        self._actions[0] = xp.clip(like(action, ref), const(c.TARGET_LOWER_RAD, ref), const(c.TARGET_UPPER_RAD, ref))
         # Gains are model parameters, fixed within one batch call: a Kp switch (e.g. to damping)
         # takes the delay of the step's first substep, rounded to whole control steps.
         self._kp_scales = xp.roll(self._kp_scales, 1, axis=0)

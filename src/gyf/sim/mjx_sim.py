@@ -80,12 +80,6 @@ class _OwnStateSim(SimBase):
         own = (self._gain, self._bias, self.geom_friction, self.geom_solref, self.body_mass, self.body_ipos)
         return dict(zip(PARAMS, own))
 
-    def _reset_rows(self, ids: np.ndarray) -> None:
-        self.qpos[ids] = like(self.model.qpos0, self.ref)
-        self.qvel[ids] = 0.0
-        self.warmstart[ids] = 0.0
-        self.ctrl[ids] = 0.0
-
 
 class _WarpEngine:
     """MuJoCo Warp's model and data for n worlds, and one control step of SUBSTEPS steps with records."""
@@ -221,17 +215,10 @@ class WarpDeviceSim(SimBase):
         self._gain, self._bias = view(m.actuator_gainprm), view(m.actuator_biasprm)
         self.geom_friction, self.geom_solref = view(m.geom_friction), view(m.geom_solref)
         self.body_mass, self.body_ipos = view(m.body_mass), view(m.body_ipos)
-        self._qpos0 = like(self.model.qpos0, self.ref)
         self._ctrl_seq = view(e.ctrl_seq)
         self._rec = {name: view(buf) for name, buf in e.rec.items()}
         self._overflow = view(d.overflow)
         self._start()
-
-    def _reset_rows(self, ids) -> None:
-        self.qpos[ids] = self._qpos0
-        self.qvel[ids] = 0.0
-        self.warmstart[ids] = 0.0
-        self.ctrl[ids] = 0.0
 
     def _forward(self, ids) -> None:
         self._engine.forward()

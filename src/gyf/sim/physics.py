@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from gyf.sim.arrays import like, vec_norm, xp_of
+from gyf.sim.arrays import const, vec_norm, xp_of
 
 GRAVITY_W = np.array([0.0, 0.0, -9.81])
 CODE_TRUNK_MASS_KG = 5.204  # [CODE] the nominal trunk mass of the paper's net force (facts sheet 8.2)
@@ -16,7 +16,7 @@ CODE_TRUNK_MASS_KG = 5.204  # [CODE] the nominal trunk mass of the paper's net f
 
 def kinematic_acc(framelinacc_w: np.ndarray) -> np.ndarray:
     """MuJoCo's framelinacc reads a - g (an accelerometer); return a, same shape (..., 3)."""
-    return framelinacc_w + like(GRAVITY_W, framelinacc_w)
+    return framelinacc_w + const(GRAVITY_W, framelinacc_w)
 
 
 def ground_contact_force(ground_contact_w: np.ndarray) -> np.ndarray:

@@ -23,7 +23,7 @@ from typing import Literal
 import numpy as np
 
 from gyf.robot import go1_constants as c
-from gyf.sim.arrays import like, xp_of
+from gyf.sim.arrays import const, xp_of
 from gyf.tasks.modes import CODE_Q_AVG, REGULAR
 
 ActionSpace = Literal["half_range", "offset"]
@@ -37,13 +37,13 @@ Q_AVG_RAD = CODE_Q_AVG
 
 def action_to_joint_targets(u: np.ndarray) -> np.ndarray:
     """``half_range``: u (n, 12) -> joint targets q_reg + scale * u (rad), clipped to the joint ranges."""
-    q = like(ACTION_DEFAULT_RAD, u) + like(ACTION_SCALE_RAD, u) * u
-    return xp_of(u).clip(q, like(c.JOINT_LOWER_RAD, u), like(c.JOINT_UPPER_RAD, u))
+    q = const(ACTION_DEFAULT_RAD, u) + const(ACTION_SCALE_RAD, u) * u
+    return xp_of(u).clip(q, const(c.JOINT_LOWER_RAD, u), const(c.JOINT_UPPER_RAD, u))
 
 
 def offset_to_joint_targets(u: np.ndarray) -> np.ndarray:
     """``offset``: u (n, 12) rad -> joint targets q_avg + u, within the PD target range (``c.TARGET_*``)."""
-    return xp_of(u).clip(like(Q_AVG_RAD, u) + u, like(c.TARGET_LOWER_RAD, u), like(c.TARGET_UPPER_RAD, u))
+    return xp_of(u).clip(const(Q_AVG_RAD, u) + u, const(c.TARGET_LOWER_RAD, u), const(c.TARGET_UPPER_RAD, u))
 
 
 TO_JOINT_TARGETS = {"half_range": action_to_joint_targets, "offset": offset_to_joint_targets}

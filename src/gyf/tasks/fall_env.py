@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gyf.sim.arrays import copy, like, to_numpy, vec_norm, zeros_like_ns
+from gyf.sim.arrays import copy, full_ns, like, to_numpy, vec_norm, zeros_like_ns
 from gyf.sim.batch_sim import CONTROL_DT_S, SimCfg, StepRecord, make_sim
 from gyf.sim.command import PDCommand
 from gyf.sim.randomization import RandomizationCfg, apply_randomization
@@ -76,12 +76,12 @@ class FallEnv:
         self.step_count = zeros_like_ns(n, ref, i64)
         self.active = zeros_like_ns(n, ref, flag)
         self.ball_touched = zeros_like_ns(n, ref, flag)
-        self.ball_gone = ~zeros_like_ns(n, ref, flag)
+        self.ball_gone = full_ns(n, True, ref, flag)
         self.foot_contact = zeros_like_ns((n, 4), ref, flag)
         self.initial_q_target = zeros_like_ns((n, 12), ref)
         self.ball_launch_step = zeros_like_ns(n, ref, i64)
-        self.strike = ~zeros_like_ns(n, ref, flag)  # the disturbance reaches this env's start
-        self.handover_step = zeros_like_ns(n, ref, i64) - 1  # when the fall started (-1: not yet)
+        self.strike = full_ns(n, True, ref, flag)  # the disturbance reaches this env's start
+        self.handover_step = full_ns(n, -1, ref, i64)  # when the fall started (-1: not yet)
         self._imu = zeros_like_ns((n, 6), ref)  # the gyro and gravity readings an IMU dropout holds
         self.unstable_resets = 0
         self.disturbance_step = int(round(scenario.working_s / CONTROL_DT_S))

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 
 from gyf.errors import ConfigError
-from gyf.sim.arrays import copy, device_of, like, xp_of, zeros_like_ns
+from gyf.sim.arrays import const, copy, device_of, xp_of, zeros_like_ns
 from gyf.sim.batch_sim import CONTROL_DT_S
 
 OBS_DIM = 46
@@ -89,12 +90,19 @@ def add_noise(obs: np.ndarray, cfg: NoiseCfg, rng) -> np.ndarray:
     rng: a numpy Generator for numpy observations, a torch Generator on their device for tensors."""
     if not cfg.enabled:
         return obs
+    return obs + uniform(rng, -1.0, 1.0, obs.shape, obs) * const(_noise_scale(cfg), obs)
+
+
+@functools.cache
+def _noise_scale(cfg: NoiseCfg) -> np.ndarray:
+    """(46,) the noise half-width of each entry of o_k, one array per setting (read-only)."""
     scale = np.zeros(OBS_DIM)
     scale[ANG_VEL] = cfg.ang_vel_rad_s
     scale[JOINT_POS] = cfg.joint_pos_rad
     scale[JOINT_VEL] = cfg.joint_vel_rad_s
     scale[GRAVITY] = cfg.gravity
-    return obs + uniform(rng, -1.0, 1.0, obs.shape, obs) * like(scale, obs)
+    scale.flags.writeable = False
+    return scale
 
 
 def uniform(rng, low: float, high: float, shape: tuple[int, ...], ref) -> np.ndarray:

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gyf.robot import go1_constants as c
-from gyf.sim.arrays import like, vec_norm, xp_of
+from gyf.sim.arrays import const, vec_norm, xp_of
 from gyf.sim.physics import jerk_magnitude, kinematic_acc
 
 
@@ -158,7 +158,7 @@ def smooth_action_rate(ctx: RewardContext) -> np.ndarray:
 def stable_mode_bonus(ctx: RewardContext) -> np.ndarray:
     """1 where the robot is settled in one of the task's goal modes (the evaluation's classifier)."""
     xp = xp_of(ctx.mode)
-    goal = xp.any(ctx.mode[:, None] == like(np.array(ctx.goal_modes), ctx.mode), axis=1)
+    goal = xp.any(ctx.mode[:, None] == const(ctx.goal_modes, ctx.mode), axis=1)
     return xp.astype(goal, ctx.height_m.dtype)
 
 
@@ -225,6 +225,8 @@ CODE_FLAT_GZ = 0.6  # |g_z| above this: a flat mode's target applies (the code's
 CODE_POSE_SCALE_RAD2 = 20.0
 CODE_FOOT_HEIGHT_SCALE = 10.0  # 1/m²
 CODE_SOFT_LIMIT_FRACTION = 0.975
+_CODE_LIMIT_MID = (c.JOINT_LOWER_RAD + c.JOINT_UPPER_RAD) / 2
+_CODE_LIMIT_HALF = CODE_SOFT_LIMIT_FRACTION * (c.JOINT_UPPER_RAD - c.JOINT_LOWER_RAD) / 2
 
 
 def _flat(ctx: RewardContext) -> np.ndarray:
@@ -272,8 +274,7 @@ def code_yank(ctx: RewardContext) -> np.ndarray:
 def code_joint_limits(ctx: RewardContext) -> np.ndarray:
     """sum_j of how far q_j lies beyond 97.5 % of its range about the midpoint (rad)."""
     xp = xp_of(ctx.q)
-    mid = like((c.JOINT_LOWER_RAD + c.JOINT_UPPER_RAD) / 2, ctx.q)
-    half = like(CODE_SOFT_LIMIT_FRACTION * (c.JOINT_UPPER_RAD - c.JOINT_LOWER_RAD) / 2, ctx.q)
+    mid, half = const(_CODE_LIMIT_MID, ctx.q), const(_CODE_LIMIT_HALF, ctx.q)
     return (xp.maximum(0.0, mid - half - ctx.q) + xp.maximum(0.0, ctx.q - mid - half)).sum(axis=-1)
 
 

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from gyf.robot.go1_model import PHYSICS_DT_S
-from gyf.sim.arrays import copy, like, to_numpy, zeros_like_ns
+from gyf.sim.arrays import copy, full_ns, like, to_numpy, zeros_like_ns
 from gyf.sim.batch_sim import CONTROL_DT_S, SimCfg
 from gyf.sim.command import PDCommand
 from gyf.sim.physics import ground_contact_force, kinematic_acc, paper_contact_force
@@ -88,7 +88,7 @@ class RLTask:
         sim = self.env.sim
         ref, xp = sim.ref, sim.xp
         self.ref, self.xp = ref, xp  # the simulation's namespace: numpy, or torch on a resident device
-        self._ones = zeros_like_ns(self.n, ref) + 1.0
+        self._ones = full_ns(self.n, 1.0, ref)
         self.scales = {f.name: getattr(scales, f.name) for f in fields(scales)}
         for name in self.scales:
             if name not in TERMS:
@@ -99,7 +99,7 @@ class RLTask:
         self._to_joint_targets = joint_target_map(cfg.action_space)
         self._prev_net_force_z = zeros_like_ns((self.n, len(sim.sensed_body_ids)), ref)
         self._prev_step_acc_z = zeros_like_ns((self.n, len(sim.sensed_body_ids)), ref)
-        self._fresh = ~zeros_like_ns(self.n, ref, xp.bool)
+        self._fresh = full_ns(self.n, True, ref, xp.bool)
         self._safety = SafetyPeaks(self.n, ref=ref)  # the evaluation's peaks over each episode, for the logs
         self.obs = zeros_like_ns((self.n, self.num_obs), ref)
         self._last_contact_z = zeros_like_ns(self.n, ref)
