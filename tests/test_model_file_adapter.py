@@ -3,12 +3,14 @@
 import json
 import re
 import xml.etree.ElementTree as ET
+from dataclasses import replace
 
 import mujoco
 import numpy as np
 import pytest
 
-from gyf.evaluation.bench import _drop_starts
+from gyf.cli.parsing import expand_aliases
+from gyf.evaluation.bench import _drop_starts, bench_sim, bench_train_cfg
 from gyf.evaluation.report.cells import ReproduceCfg, cell_key, plan_cells
 from gyf.evaluation.robustness import RobustnessCfg, plan
 from gyf.files import sha256_file
@@ -16,12 +18,15 @@ from gyf.robot import go1_constants as c
 from gyf.robot.go1_model import SceneCfg, build_model, go1_xml
 from gyf.robot.model_file import ModelFileError, load_mjcf
 from gyf.runtime.sim_robot import SimGo1, SimRobotCfg
+from gyf.sim.arrays import to_numpy
 from gyf.sim.batch_sim import BatchSim, SimCfg
 from gyf.sim.command import PDCommand
 from gyf.sim.randomization import RandomizationCfg, apply_randomization
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.modes import REGULAR
 from gyf.tasks.scenarios import get_scenario
+from gyf.training.planner_data import collect
+from gyf.training.planner_train import PlannerTrainCfg
 from gyf_cli import run_gyf
 from model_file_support import bare_robot, body, scale_masses, write
 
@@ -262,6 +267,18 @@ def test_bench_steps_the_files_robot(tmp_path):
     assert kin.model.body("trunk").mass[0] == 6.0 and starts.qpos.shape == (2, kin.model.nq)
 
 
+@pytest.mark.slow
+def test_bench_on_an_mjx_backend_steps_the_files_robot(tmp_path):
+    root = bare_robot()
+    body(root, "trunk").find("inertial").set("mass", "6.0")
+    path = write(tmp_path, root)
+    sim = bench_sim(SimCfg(num_envs=2, backend="mjx-warp", resident=True), 0, path)
+    trunk = sim.model.body("trunk").id
+    assert sim.model.body_mass[trunk] == 6.0 and np.all(to_numpy(sim.body_mass)[..., trunk] == 6.0)
+    task = bench_train_cfg(sim.cfg, 0, 1, tmp_path / "train", path).task
+    assert task.model_file == path  # the timed PPO run trains on the same robot
+
+
 def test_a_leg_hung_from_the_wrong_body_is_one_line(tmp_path):
     root = bare_robot()
     trunk, thigh = body(root, "trunk"), body(root, "FR_thigh")
@@ -382,3 +399,28 @@ def test_reproduce_cells_of_a_model_file_have_their_own_key(tmp_path):
     hashes = {n: "h" for n in cell.policies}
     key = cell_key(cell, theirs, hashes)
     assert len(key["model"]) == 64 and "model" not in cell_key(plan_cells(ours, ablation=False)[0], ours, hashes)
+
+
+def test_planner_data_collected_on_a_model_file(tmp_path):
+    """gyf's own robot from a file labels exactly the same planner data; 10 %-heavier masses do not."""
+    from test_planner import TINY
+
+    small = replace(TINY, rollouts=2)
+    own = collect(small, show_progress=False)
+    path = write(tmp_path, bare_robot())
+    same = collect(replace(small, model_file=path), show_progress=False)
+    for k in ("obs_history", "cmd", "sigma", "height_m"):
+        np.testing.assert_array_equal(getattr(same, k), getattr(own, k))
+    assert same.config["model_sha256"] == sha256_file(path) and "model_sha256" not in own.config
+    heavy = collect(replace(small, model_file=write(tmp_path, scale_masses(bare_robot(), 1.1), "h.xml")), False)
+    assert not np.array_equal(heavy.height_m[:50], own.height_m[:50])
+
+
+def test_gyf_train_planner_takes_model(tmp_path):
+    """``--model`` reaches the planner's data collection (``--collect.model-file``); a bad file is refused
+    before anything is collected."""
+    root = bare_robot()
+    root.find("worldbody").remove(body(root, "trunk"))
+    r = run_gyf("train", "planner", "--model", write(tmp_path, root), "--log-dir", tmp_path / "p", timeout=120)
+    assert r.returncode == 2 and "has no trunk body" in r.stderr and not (tmp_path / "p").exists()
+    assert expand_aliases(PlannerTrainCfg, ["--model", "x.xml"]) == ["--collect.model-file", "x.xml"]

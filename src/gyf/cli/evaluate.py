@@ -211,13 +211,11 @@ def run_bench(cmd: BenchCmd) -> None:
         raise UserError("--envs, --threads, --repeats and --iterations must be positive")
     check_model_file(cmd.model)
     if cmd.backend != "mujoco":
-        if cmd.model is not None:
-            raise UserError("--model is measured on the CPU backend only (leave out --backend)")
         try:  # a bad pair is refused before anything runs
             SimCfg(backend=cmd.backend, device=cmd.device)
         except ConfigError as e:
             raise UserError(f"--{e.field} {e.message}") from None
-        r = backend_bench(cmd.backend, cmd.device, cmd.envs, cmd.seed, cmd.threads, cmd.iterations)
+        r = backend_bench(cmd.backend, cmd.device, cmd.envs, cmd.seed, cmd.threads, cmd.iterations, cmd.model)
         print(f"envs {cmd.envs}: {cmd.backend} on {cmd.device} against mujoco on {cmd.threads} CPU threads")
         print(
             f"physics:  {r.physics_substeps_per_s:,.0f} physics substeps/s "

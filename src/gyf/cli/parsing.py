@@ -21,6 +21,7 @@ import tyro
 from gyf.errors import ConfigError, UserError
 from gyf.sim.batch_sim import SimCfg
 from gyf.tasks.rl_task import TaskCfg
+from gyf.training.planner_data import PlannerDataCfg
 
 
 def load_config(cls: type, path: Path, base: Any = None) -> Any:
@@ -103,23 +104,24 @@ def _flag(path: tuple[str, ...]) -> str:
     return "--" + ".".join(path).replace("_", "-")
 
 
-# Short flags for fields deep in a command's config tree, wherever the tree holds their owner: the
-# simulation backend, and a training task's robot model (``gyf train NAME --model FILE``).
-ALIASES: dict[str, tuple[type, str]] = {
-    "backend": (SimCfg, "backend"),
-    "device": (SimCfg, "device"),
-    "model": (TaskCfg, "model_file"),
+# Short flags for fields deep in a command's config tree, wherever the tree holds one of their owners:
+# the simulation backend, and a training run's robot model (``gyf train NAME --model FILE``, the
+# planner's data collection alike).
+ALIASES: dict[str, tuple[tuple[type, str], ...]] = {
+    "backend": ((SimCfg, "backend"),),
+    "device": ((SimCfg, "device"),),
+    "model": ((TaskCfg, "model_file"), (PlannerDataCfg, "model_file")),
 }
 
 
 def expand_aliases(cls: type, argv: list[str]) -> list[str]:
     """``--backend X`` -> ``--env.sim.backend X`` (or ``--task.env.sim.backend X``), likewise ``--device``;
-    ``--model F`` -> ``--task.model-file F``. A command whose own field has the alias's name keeps it."""
+    ``--model F`` -> ``--task.model-file F`` (``--collect.model-file F``). A command whose own field has the alias's name keeps it."""
     out = []
     for a in argv:
         flag, eq, value = a.partition("=")
-        alias = ALIASES.get(flag.removeprefix("--")) if flag.startswith("--") else None
-        path = _field_path(cls, *alias) if alias else None
+        owners = ALIASES.get(flag.removeprefix("--"), ()) if flag.startswith("--") else ()
+        path = next(filter(None, (_field_path(cls, *owner) for owner in owners)), None)
         out.append(_flag(path) + eq + value if path else a)
     return out
 

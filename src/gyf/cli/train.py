@@ -86,6 +86,7 @@ def run_train_planner(cfg, command: str) -> None:
 
     if cfg.data is None:
         c = cfg.collect
+        check_model_file(c.model_file)
         for controller, checkpoint in (
             (c.working, c.working_checkpoint),
             (c.transition, c.transition_checkpoint),

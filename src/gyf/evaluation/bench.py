@@ -137,14 +137,21 @@ class BackendBenchResult:
     cpu_train_samples_per_s: float
 
 
-def sim_throughput(cfg: SimCfg, steps: int, seed: int) -> float:
+def bench_sim(cfg: SimCfg, seed: int, model_file: Path | None = None):
+    """The simulation ``sim_throughput`` steps: ``cfg``'s backend on the drop scene (of ``model_file``'s
+    robot), set to drop starts."""
+    _, st = _drop_starts(cfg.num_envs, seed, model_file)
+    sim = make_sim(cfg, get_scenario("drop", model_file).scene)
+    sim.set_state(np.arange(cfg.num_envs), st.qpos, st.qvel, st.q_target)
+    return sim
+
+
+def sim_throughput(cfg: SimCfg, steps: int, seed: int, model_file: Path | None = None) -> float:
     """Physics substeps/s of ``SimBase.step`` alone on drop starts, the PD holding the regular pose.
 
     A first step before the clock starts compiles what the backend compiles; reading one state
     value at the end waits for a GPU's queued steps."""
-    _, st = _drop_starts(cfg.num_envs, seed, None)
-    sim = make_sim(cfg, get_scenario("drop").scene)
-    sim.set_state(np.arange(cfg.num_envs), st.qpos, st.qvel, st.q_target)
+    sim = bench_sim(cfg, seed, model_file)
     action = like(np.tile(REGULAR.q, (cfg.num_envs, 1)), sim.ref)
     sim.step(action)
     t0 = time.perf_counter()
@@ -154,28 +161,40 @@ def sim_throughput(cfg: SimCfg, steps: int, seed: int) -> float:
     return cfg.num_envs * steps * SUBSTEPS / (time.perf_counter() - t0)
 
 
-def train_throughput(sim: SimCfg, seed: int, iterations: int) -> float:
+def bench_train_cfg(sim: SimCfg, seed: int, iterations: int, log_dir: Path, model_file: Path | None = None) -> TrainCfg:
+    """The PPO run ``train_throughput`` times: the transition task on ``sim`` (and ``model_file``'s robot)."""
+    env = dataclasses.replace(training_env(), sim=sim)
+    task = TransitionTaskCfg(env=env, model_file=model_file)
+    return TrainCfg(task=task, max_iterations=iterations, seed=seed, log_dir=log_dir)
+
+
+def train_throughput(sim: SimCfg, seed: int, iterations: int, model_file: Path | None = None) -> float:
     """Samples/s of PPO on the transition task over the last of ``iterations`` iterations (the earlier
     ones carry the compilation)."""
     with tempfile.TemporaryDirectory() as log_dir:
-        env = dataclasses.replace(training_env(), sim=sim)
-        cfg = TrainCfg(task=TransitionTaskCfg(env=env), max_iterations=iterations, seed=seed, log_dir=Path(log_dir))
+        cfg = bench_train_cfg(sim, seed, iterations, Path(log_dir), model_file)
         train(cfg, show_progress=False)
         with open(Path(log_dir) / "progress.csv", newline="") as f:
             return float(list(csv.DictReader(f))[-1]["samples_per_s"])
 
 
 def backend_bench(
-    backend: Backend, device: str, num_envs: int, seed: int = 0, nthread: int = 2, iterations: int = 2
+    backend: Backend,
+    device: str,
+    num_envs: int,
+    seed: int = 0,
+    nthread: int = 2,
+    iterations: int = 2,
+    model_file: Path | None = None,
 ) -> BackendBenchResult:
     """``backend`` on ``device`` (its state on the device, as training runs it) against the CPU backend on
-    ``nthread`` threads, ``num_envs`` environments each."""
+    ``nthread`` threads, ``num_envs`` environments each; ``model_file``: both step that file's robot."""
     steps = _drop_steps()
     base = dataclasses.replace(training_env(num_envs).sim, nthread=nthread)
     other = dataclasses.replace(base, backend=backend, device=device, resident=True)
     return BackendBenchResult(
-        physics_substeps_per_s=sim_throughput(other, steps, seed),
-        cpu_physics_substeps_per_s=sim_throughput(base, steps, seed),
-        train_samples_per_s=train_throughput(other, seed, iterations),
-        cpu_train_samples_per_s=train_throughput(base, seed, iterations),
+        physics_substeps_per_s=sim_throughput(other, steps, seed, model_file),
+        cpu_physics_substeps_per_s=sim_throughput(base, steps, seed, model_file),
+        train_samples_per_s=train_throughput(other, seed, iterations, model_file),
+        cpu_train_samples_per_s=train_throughput(base, seed, iterations, model_file),
     )

@@ -35,6 +35,7 @@ from gyf.controllers.guardian import dispatch
 from gyf.controllers.planner_rules import NUM_SKILLS, LabelStateMachine, Skill
 from gyf.controllers.registry import make_controller
 from gyf.errors import UserError
+from gyf.files import sha256_file
 from gyf.sim.arrays import vec_norm
 from gyf.sim.batch_sim import CONTROL_DT_S, BatchSim, SimCfg
 from gyf.sim.physics import kinematic_acc
@@ -89,6 +90,8 @@ class PlannerDataCfg:
     standing_working_s: float = 2.0
     height_input_noise_m: float = 0.02
     """Std of the Gaussian noise on the previous-height input (about the planner's expected error)."""
+    model_file: Path | None = None
+    """Another Go1's MJCF (joints named FR_hip_joint ... RL_calf_joint) to collect on instead of gyf's model."""
 
 
 STEP_FIELDS = ("obs_history", "cmd", "prev_height_m", "prev_sigma", "sigma", "height_m", "mode", "rollout", "step")
@@ -176,7 +179,7 @@ def collect(cfg: PlannerDataCfg, show_progress: bool = True) -> PlannerDataset:
             f"--collect.ledge-fraction must be in [0, 1 - drop and standing fractions), got {cfg.ledge_fraction}"
         )
     sc = dataclasses.replace(
-        get_scenario("planner"),
+        get_scenario("planner", cfg.model_file),
         working_s=cfg.working_s,
         horizon_s=cfg.horizon_s,
         disturbance_probability=cfg.ball_probability,
@@ -193,7 +196,7 @@ def collect(cfg: PlannerDataCfg, show_progress: bool = True) -> PlannerDataset:
     ball_s = [cfg.working_s]  # when each part's ball comes
     if standing:
         standing_sc = dataclasses.replace(
-            get_scenario("ball"),
+            get_scenario("ball", cfg.model_file),
             handover="start",
             working_s=cfg.standing_working_s,
             horizon_s=cfg.horizon_s,
@@ -204,11 +207,11 @@ def collect(cfg: PlannerDataCfg, show_progress: bool = True) -> PlannerDataset:
         )
         ball_s.append(cfg.standing_working_s)
     if drops:
-        drop_sc = dataclasses.replace(get_scenario("drop"), horizon_s=cfg.horizon_s)
+        drop_sc = dataclasses.replace(get_scenario("drop", cfg.model_file), horizon_s=cfg.horizon_s)
         parts.append(_collect_pass(cfg, drop_sc, drops, cfg.seed + 1, falling=True, show_progress=show_progress))
         ball_s.append(0.0)  # drops have no ball
     if ledges:
-        ledge_sc = dataclasses.replace(get_scenario("stage"), horizon_s=cfg.horizon_s)
+        ledge_sc = dataclasses.replace(get_scenario("stage", cfg.model_file), horizon_s=cfg.horizon_s)
         parts.append(_collect_pass(cfg, ledge_sc, ledges, cfg.seed + 3, falling=False, show_progress=show_progress))
         ball_s.append(0.0)  # no ball either
     rollouts = [r for p in parts for r in p[0]]
@@ -335,8 +338,11 @@ def _assemble(
         "rollouts_dropped_unstable": discarded,
         "wall_s": round(wall_s, 2),
     }
+    config = cfg_to_dict(cfg)
+    if cfg.model_file is not None:  # which robot the labels belong to, as a training run records it
+        config["model_sha256"] = sha256_file(cfg.model_file)
     return PlannerDataset(
-        **arrays, rollout=rollout, step=step, rollout_ball=ball, rollout_end=end, config=cfg_to_dict(cfg), stats=stats
+        **arrays, rollout=rollout, step=step, rollout_ball=ball, rollout_end=end, config=config, stats=stats
     )
 
 
