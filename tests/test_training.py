@@ -2,6 +2,7 @@
 
 import json
 import math
+import shutil
 import subprocess
 import sys
 from dataclasses import replace
@@ -70,6 +71,27 @@ def test_resume_continues_from_the_saved_iteration(trained, tmp_path):
     assert resumed.wall_s > report.wall_s
     state = torch.load(resumed.checkpoint, weights_only=False)
     assert state["iter"] == 3
+
+
+def test_a_resumed_run_reads_its_checkpoint_once(trained, tmp_path, monkeypatch):
+    """The command line's defaults, the model check and the trainer share one read; a rewritten file is read again."""
+    from gyf.training import checkpoints
+
+    _, report = trained
+    path = tmp_path / "model.pt"
+    shutil.copy(report.checkpoint, path)
+    reads = []
+    monkeypatch.setattr(
+        checkpoints, "read_torch_file", lambda p, kind: reads.append(p) or torch.load(p, weights_only=False)
+    )
+    checkpoints.saved_train_cfg(path)
+    checkpoints.check_resume_model(path, None)
+    train(replace(TINY, log_dir=tmp_path / "run", resume=path, max_iterations=3), show_progress=False)
+    assert len(reads) == 1
+    data = torch.load(path, weights_only=False)
+    data["iter"] = 7
+    torch.save(data, path)
+    assert checkpoints.load_checkpoint(path)["iter"] == 7 and len(reads) == 2
 
 
 def test_onnx_export_matches_torch(trained, tmp_path):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import torch
@@ -13,14 +14,22 @@ from gyf.policy_store import read_torch_file, shipped_policy_path
 from gyf.robot.go1_model import IMPRATIO
 
 
-def _load(path: Path) -> dict:
+def load_checkpoint(path: Path) -> dict:
+    """The saved checkpoint, read once per process while the file is unchanged: a resumed run's command
+    line, its model check and the trainer all ask for it. Shared: copy before changing it."""
+    st = path.stat() if path.is_file() else None
+    return _read(path.resolve(), st and (st.st_mtime_ns, st.st_size))
+
+
+@functools.lru_cache(maxsize=1)
+def _read(path: Path, stamp: tuple[int, int] | None) -> dict:
     return read_torch_file(path, "checkpoint")
 
 
 def saved_train_cfg(path: Path) -> dict:
     """The config a checkpoint was trained with, migrated to today's fields, without the run's own
     resume/init flags: the defaults of a resumed run."""
-    data = _load(path)
+    data = load_checkpoint(path)
     if not isinstance(data, dict) or "train_cfg" not in data:
         raise UserError(f"{str(path)!r} is not a training checkpoint")
     cfg = {k: v for k, v in data["train_cfg"].items() if k not in ("resume", "init_from", "init_std")}
@@ -32,7 +41,7 @@ def saved_train_cfg(path: Path) -> dict:
 def check_resume_model(path: Path, model_file: Path | None) -> None:
     """A resumed run steps the model it was trained on: another model file, gyf's model instead of a file
     (or the other way round), or the same file since edited, is one ``UserError`` line."""
-    task = _load(path)["train_cfg"].get("task", {})
+    task = load_checkpoint(path)["train_cfg"].get("task", {})
     was, now = task.get("model_sha256"), None if model_file is None else sha256_file(model_file)
     if was != now:
         trained = "gyf's model" if was is None else f"model file {task['model_file']!r} (sha256 {was[:12]})"
@@ -66,7 +75,7 @@ def migrate_task_cfg(task: dict) -> dict:
 
 def check_init_checkpoint(path: Path) -> None:
     """--init-from needs an rsl-rl training checkpoint (actor and critic)."""
-    data = _load(path)
+    data = load_checkpoint(path)
     if not isinstance(data, dict) or "critic_state_dict" not in data:
         raise UserError(f"{str(path)!r} is not a training checkpoint (a shipped policy file has no critic)")
 
@@ -74,7 +83,7 @@ def check_init_checkpoint(path: Path) -> None:
 def ship(checkpoint: Path, name: str, command: str) -> tuple[Path, dict]:
     """Copy the checkpoint's actor into the package as shipped policy ``name``; returns (file, its record)."""
     load_actor(checkpoint)  # validates existence and shapes
-    data = policy_file_from_checkpoint(_load(checkpoint), command)
+    data = policy_file_from_checkpoint(load_checkpoint(checkpoint), command)
     out = shipped_policy_path(name)
     torch.save(data, out)
     return out, data

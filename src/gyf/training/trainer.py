@@ -25,10 +25,10 @@ from rsl_rl.algorithms import PPO
 from torch.utils.tensorboard import SummaryWriter
 
 from gyf.controllers.policy import policy_action_space
-from gyf.policy_store import read_torch_file
 from gyf.tasks.actions import NUM_ACTIONS, action_space_affine
 from gyf.tasks.registry import task_for
 from gyf.tasks.rl_task import RLTask
+from gyf.training.checkpoints import load_checkpoint
 from gyf.training.config import TrainCfg, cfg_to_dict, device_resident, effective_ppo, rsl_rl_cfg, run_record
 from gyf.training.vec_env import GyfVecEnv
 
@@ -57,7 +57,7 @@ class TrainReport:
 
 
 def build(cfg: TrainCfg, seed_offset: int = 0) -> tuple[GyfVecEnv, PPO]:
-    cfg = device_resident(cfg)
+    """The environment and PPO of ``cfg`` as given (``train`` makes an MJX run device-resident first)."""
     torch.set_num_threads(cfg.torch_threads)
     torch.manual_seed(cfg.seed + seed_offset)
     task = make_task(cfg, seed=cfg.seed + seed_offset)
@@ -102,7 +102,7 @@ def convert_actor_action_space(actor: dict, src: str, dst: str) -> dict:
 def init_weights(alg: PPO, path: Path, init_std: float | None, action_space: str) -> None:
     """Actor and critic weights (with normalizers) of another run's checkpoint, its actions carried over
     into this run's action space; optimizer and iteration fresh."""
-    loaded = read_torch_file(path, "checkpoint")
+    loaded = dict(load_checkpoint(path))  # its actor is replaced below
     src = policy_action_space(loaded)
     loaded["actor_state_dict"] = convert_actor_action_space(loaded["actor_state_dict"], src, action_space)
     alg.load(loaded, {"actor": True, "critic": True}, strict=True)
@@ -127,7 +127,7 @@ def train(cfg: TrainCfg, show_progress: bool = True) -> TrainReport:
     start_it, env_steps, wall_before = 0, 0, 0.0
     loaded = None
     if cfg.resume is not None:
-        loaded = read_torch_file(Path(cfg.resume), "checkpoint")
+        loaded = load_checkpoint(Path(cfg.resume))
         start_it, env_steps, wall_before = loaded["iter"], loaded["env_steps"], loaded["wall_s"]
     # A resumed segment draws a new stream of starts, still fixed by (seed, iteration).
     env, alg = build(cfg, seed_offset=start_it)
