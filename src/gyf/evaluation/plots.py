@@ -83,9 +83,11 @@ def sweep_figure(
     xlabel: str,
     out: Path,
     nominal: float | None = None,
+    trained: tuple[float, float] | None = None,
 ) -> Path:
     """Rows: metrics (grid's keys, the y labels); columns: scenarios. Each method's mean against the condition
-    with its 95 % band: x (K,), mean (K,), half-width (K,)."""
+    with its 95 % band: x (K,), mean (K,), half-width (K,). ``trained`` (low, high) is shaded light grey,
+    a single value as a wide grey line."""
     metrics = list(grid)
     scenarios = list(grid[metrics[0]])
     fig, axes = plt.subplots(
@@ -97,6 +99,12 @@ def sweep_figure(
             for label, (x, mean, half) in grid[metric][sc].items():
                 (line,) = ax.plot(x, mean, marker="o", label=label)
                 ax.fill_between(x, mean - half, mean + half, color=line.get_color(), alpha=0.2)
+            if trained is not None:
+                label = "trained range" if (r, col) == (0, 0) else None  # once, in the legend
+                if trained[1] > trained[0]:
+                    ax.axvspan(*trained, color="0.9", zorder=0, label=label)
+                else:
+                    ax.axvline(trained[0], color="0.9", linewidth=8, zorder=0, label=label)
             if nominal is not None:
                 ax.axvline(nominal, color="0.6", linestyle=":", linewidth=1)
             if r == 0:

@@ -17,6 +17,8 @@ from gyf.robot import go1_constants as c
 from gyf.sim.arrays import like
 from gyf.sim.batch_sim import SimBase
 
+NOMINAL_FRICTION = 1.0  # the ground's sliding friction with randomization off
+
 
 @dataclass(frozen=True)
 class RandomizationCfg:
@@ -79,7 +81,7 @@ def apply_randomization(sim: SimBase, ids: np.ndarray, cfg: RandomizationCfg, rn
     trunk = sim.trunk_id
     ref = sim.ref
     if not cfg.enabled:
-        sim.geom_friction[np.ix_(ids, g, [0])] = 1.0
+        sim.geom_friction[np.ix_(ids, g, [0])] = NOMINAL_FRICTION
         sim.geom_solref[ids[:, None], g[None, :]] = like(ground_solref(np.zeros(k))[:, None], ref)
         sim.kp[ids] = c.KP_DEFAULT
         sim.kd[ids] = c.KD_DEFAULT
