@@ -2,26 +2,28 @@
 
 Each backend's drop rollouts are computed once per session (``drop_rollouts``): MuJoCo Warp
 compiles its kernels on first use (then they come from Warp's kernel cache on disk) and MJX-JAX
-jit-compiles its step (cached on disk under ~/.cache/gyf/jax).
+jit-compiles its step (cached on disk under ~/.cache/gyf/jax), once in float32 and once in float64.
 """
 
+import contextlib
 import dataclasses
 import importlib.util
 import json
 
+import mujoco
 import numpy as np
 import pytest
 
 from gyf.errors import ConfigError, UserError
 from gyf.evaluation.runner import EvalResult, run_rollouts
-from gyf.robot.go1_model import SceneCfg
+from gyf.robot.go1_model import SceneCfg, build_model
 from gyf.sim import mjx_sim
 from gyf.sim.batch_sim import SimCfg, make_sim
 from gyf.tasks.fall_env import EnvCfg
 from gyf.tasks.modes import REGULAR
 from gyf.tasks.scenarios import get_scenario
 from gyf_cli import run_gyf
-from model_file_support import bare_robot, scale_masses, write
+from model_file_support import bare_robot, body, scale_masses, write
 
 WORLDS, SEED = 4, 3
 # 100 control steps of a drop: the fall, the impact and the settling, with domain randomization on
@@ -33,15 +35,19 @@ TRUNK_POS_M, JOINT_RAD, METRIC_REL = 1e-4, 1e-3, 0.01
 
 @pytest.fixture(scope="session")
 def drop_rollouts():
-    cache: dict[str, EvalResult] = {}
+    cache: dict[tuple[str, bool], EvalResult] = {}
 
-    def get(backend: str) -> EvalResult:
-        if backend not in cache:
+    def get(backend: str, x64: bool = False) -> EvalResult:
+        """The backend's rollouts; ``x64``: MJX-JAX in float64 (JAX_ENABLE_X64 for this run alone)."""
+        if (backend, x64) not in cache:
+            import jax
+
             env = EnvCfg(sim=SimCfg(num_envs=WORLDS, backend=backend))
-            cache[backend] = run_rollouts(
-                "hold-regular", DROP_100, WORLDS, SEED, env, show_progress=False, record_states=True
-            )
-        return cache[backend]
+            with jax.enable_x64(True) if x64 else contextlib.nullcontext():
+                cache[backend, x64] = run_rollouts(
+                    "hold-regular", DROP_100, WORLDS, SEED, env, show_progress=False, record_states=True
+                )
+        return cache[backend, x64]
 
     return get
 
@@ -76,30 +82,91 @@ def test_mujoco_warp_drop_matches_the_cpu_backend(drop_rollouts):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="MJX-JAX's box-plane collision keeps only the trunk corners within 1 mm of the deepest "
-    "(mjx/_src/collision_convex.py, plane_convex); a trunk landing on an edge gets fewer contacts",
-)
 def test_mjx_jax_drop_matches_the_cpu_backend(drop_rollouts):
-    e = errors(drop_rollouts("mjx-jax"), drop_rollouts("mujoco"))
+    """In float64, where rounding does not hide a difference of physics: measured final trunk 2.9e-6 m,
+    joints 1.2e-5 rad, peaks 1.5e-5 (the Newton solver stopping an iteration apart, as on MuJoCo Warp)."""
+    ref, got = drop_rollouts("mujoco"), drop_rollouts("mjx-jax", x64=True)
+    e = errors(got, ref)
+    assert not got.unstable.any()
     assert e["final_trunk_m"] < TRUNK_POS_M and e["final_joint_rad"] < JOINT_RAD, e
     assert e["metric_rel"] < METRIC_REL and e["paper_metric_rel"] < METRIC_REL, e
+    np.testing.assert_array_equal(got.final_mode, ref.final_mode)
 
 
 @pytest.mark.slow
 def test_mjx_jax_drop_stays_within_its_measured_distance_of_the_cpu_backend(drop_rollouts):
-    """Measured: final trunk 2.2e-3 m, joints 1.2e-3 rad; along the way 4.5e-3 m, 6.6e-2 rad; peak
-    contact force 4.2 % (the paper protocol's peaks 9.0 %), the trunk's acceleration, jerk and net
-    force 7e-5. Bounds about twice that."""
+    """In float32, as it runs by default, rounding grows through the impacts (at an impact a float32
+    step of MJX-JAX lands 3 to 9 times as far from MuJoCo's as MuJoCo Warp's does): measured final
+    trunk 4.1e-4 m, joints 9.0e-4 rad; along the way 1.4e-3 m, 3.1e-2 rad; peak contact force 2.4e-4
+    (the paper protocol's peaks 2.8e-4), the trunk's acceleration, jerk and net force 4.4e-5. Bounds
+    about twice that."""
     ref, got = drop_rollouts("mujoco"), drop_rollouts("mjx-jax")
     e = errors(got, ref)
     assert not got.unstable.any()
-    assert e["final_trunk_m"] < 5e-3 and e["final_joint_rad"] < 5e-3, e
-    assert e["path_trunk_m"] < 1e-2 and e["path_joint_rad"] < 0.15, e
-    assert e["metric_rel"] < 0.1 and e["paper_metric_rel"] < 0.2, e
-    assert e["trunk_metric_rel"] < 2e-4, e
+    assert e["final_trunk_m"] < 1e-3 and e["final_joint_rad"] < 2e-3, e
+    assert e["path_trunk_m"] < 3e-3 and e["path_joint_rad"] < 6e-2, e
+    assert e["metric_rel"] < 5e-4 and e["paper_metric_rel"] < 6e-4, e
+    assert e["trunk_metric_rel"] < 1e-4, e
     np.testing.assert_array_equal(got.final_mode, ref.final_mode)
+
+
+def _contacts(model: mujoco.MjModel, qpos: np.ndarray, geom_of: np.ndarray) -> np.ndarray:
+    """(ncon, 19) MuJoCo's contacts at qpos, by the geoms ``geom_of`` maps them to, sorted: geoms, depth,
+    position, normal, friction, solref, solimp."""
+    d = mujoco.MjData(model)
+    d.qpos[:] = qpos
+    mujoco.mj_forward(model, d)
+    c = d.contact
+    rows = np.column_stack([np.sort(geom_of[c.geom], axis=1), c.dist, c.pos, c.frame[:, :3],
+                            c.friction[:, :3], c.solref, c.solimp])  # fmt: skip
+    return rows[np.lexsort(rows[:, ::-1].T)]
+
+
+@pytest.mark.parametrize("scene", ["floor", "stage on a slope", "model file"])
+def test_the_mjx_jax_model_has_the_cpu_contacts(scene, tmp_path):
+    """MJX-JAX's model (``mjx_sim._jax_model``) stepped by MuJoCo itself: every contact of the CPU model,
+    its boxes' corners on the floor as spheres, in poses that press the trunk (or, on the stage, a leg
+    or the trunk) into the floor and stage; the inertials are the CPU model's."""
+    if scene == "model file":
+        robot = bare_robot()  # a turned trunk box and a box thigh
+        body(robot, "trunk").find("geom").set("euler", "0.1 0.2 0.3")
+        thigh = body(robot, "FR_thigh").find("geom")
+        del thigh.attrib["fromto"]
+        thigh.attrib.update(type="box", size="0.02 0.02 0.08", pos="0 0 -0.1")
+        cfg = SceneCfg(model_file=write(tmp_path, robot))
+    else:
+        cfg = SceneCfg(stage=True, floor_slope_deg=10.0) if scene == "stage on a slope" else SceneCfg()
+    cpu = build_model(cfg)
+    jax_model, geom_of = mjx_sim._jax_model(cpu, cfg)
+    assert jax_model.ngeom > cpu.ngeom
+    for f in ("body_mass", "body_inertia", "body_ipos", "body_iquat"):
+        np.testing.assert_array_equal(getattr(jax_model, f), getattr(cpu, f))
+    boxes = np.flatnonzero((cpu.geom_type == mujoco.mjtGeom.mjGEOM_BOX) & (cpu.geom_bodyid > 0))
+    trunk_box = boxes[cpu.geom_bodyid[boxes] == mujoco.mj_name2id(cpu, mujoco.mjtObj.mjOBJ_BODY, "trunk")][0]
+    d = mujoco.MjData(cpu)
+    rng = np.random.default_rng(0)
+    on_edge = poses = 0
+    for _ in range(200):
+        qpos = cpu.qpos0.copy()
+        x = rng.uniform(-0.3, 0.3) if cfg.stage else 0.0
+        floor = 0.4 if x < 0 else -x * np.tan(np.radians(cfg.floor_slope_deg))
+        qpos[:3] = x, 0.0, floor + rng.uniform(0.02, 0.15)
+        quat = rng.normal(size=4)
+        qpos[3:7] = quat / np.linalg.norm(quat)
+        qpos[7:] = rng.uniform(cpu.jnt_range[1:, 0], cpu.jnt_range[1:, 1])
+        d.qpos[:] = qpos
+        mujoco.mj_kinematics(cpu, d)
+        if (d.geom_xpos[boxes, 2] < floor).any():
+            continue  # a box sunk past its centre, where MuJoCo leaves its upper corners out
+        poses += 1
+        ref = _contacts(cpu, qpos, np.arange(cpu.ngeom))
+        got = _contacts(jax_model, qpos, geom_of)
+        assert got.shape == ref.shape
+        np.testing.assert_array_equal(got[:, :2], ref[:, :2])
+        np.testing.assert_allclose(got[:, 2:], ref[:, 2:], atol=1e-8)  # the corner spheres' radius: 1e-9 m
+        on_edge += np.sum((ref[:, 0] == 0) & (ref[:, 1] == trunk_box)) > 1  # the floor is geom 0
+    # Poses with several trunk corners in the floor, where plane_convex keeps fewer.
+    assert poses > 100 and on_edge > 10, (poses, on_edge)
 
 
 def test_backend_and_device_are_checked():

@@ -14,8 +14,9 @@ What differs from the CPU backend (measured in docs/simulation.md, "Backends"):
 * MJX-JAX has no contact sensor on bodies, so the ground contact force of each sensed body is
   summed from the solver's contact forces (the same quantity the CPU's sensor reports).
 * MJX-JAX collides a box with a plane through its convex routine, which keeps only the corners
-  within 1 mm of the deepest one; MuJoCo keeps every corner below the plane. A trunk landing on an
-  edge therefore gets fewer contacts, and the fall parts from the CPU backend's by millimetres.
+  within 1 mm of the deepest one; MuJoCo keeps every corner below the plane. So its model has a
+  massless sphere of CORNER_RADIUS_M at each corner of such a box, which alone meets the plane
+  (``_box_corners_on_planes``): MuJoCo's contacts, and in float64 MuJoCo's drops.
 * MJX-JAX keeps the velocity derivative of an actuator clamped at its forcerange in the implicit
   step; MuJoCo and MuJoCo Warp drop it (it matters only while a motor is at its torque limit).
 * Neither engine has MuJoCo's warning counters: a simulation is unstable when its state is not
@@ -44,6 +45,11 @@ NCONMAX = 64
 # Constraint rows: an elliptic condim-3 contact takes 3, and the 12 joint limits one each.
 NJMAX = 3 * NCONMAX + 12
 B = len(SENSED_BODIES)
+# The spheres that stand in for a box's corners on MJX-JAX (``_box_corners_on_planes``): float32
+# cannot tell their contacts from the corners' own.
+CORNER_RADIUS_M = 1e-9
+# What a corner sphere takes from its box: every geom setting a contact's parameters mix from.
+CONTACT_FIELDS = ("friction", "solref", "solimp", "solmix", "condim", "margin", "gap", "priority")
 
 
 def _require(backend: str, *modules: str) -> None:
@@ -265,14 +271,14 @@ class JaxSim(_OwnStateSim):
         except (RuntimeError, IndexError):
             raise UserError(f"device {cfg.device} not found: JAX sees {jax.devices()}") from None
         self._jax = jax
-        mjm = _strip_contact_sensors(self.model, scene)
+        mjm, geom_of = _jax_model(self.model, scene)
         mx = mjx.put_model(mjm, device=self._device)
         d0 = mjx.make_data(mx, device=self._device)
         if not (np.asarray(d0._impl.contact.dim) == 3).all():
             raise UserError("backend mjx-jax: every contact must have condim 3 (elliptic cone rows)")
         # Each possible contact has a fixed slot and fixed constraint rows (normal, two tangents).
         rows = np.asarray(d0._impl.contact.efc_address)[:, None] + np.arange(3)  # (ncon, 3)
-        geom_body = jp.asarray(mjm.geom_bodyid)
+        geom_body, geom_of = jp.asarray(mjm.geom_bodyid), jp.asarray(geom_of)
         sensed = jp.asarray(self.sensed_body_ids)[:, None]  # (B, 1)
 
         def ground_contact(d) -> jax.Array:
@@ -290,14 +296,18 @@ class JaxSim(_OwnStateSim):
             rec = (d.sensordata, d._impl.cfrc_ext[:, 3:6], d.actuator_force, ground_contact(d))
             return d, rec
 
+        def model(params) -> mjx.Model:
+            """mx with one simulation's parameters (``self.model``'s geoms: a corner sphere takes its box's)."""
+            return mx.tree_replace({k: v[geom_of] if k.startswith("geom_") else v for k, v in params.items()})
+
         def world(params, qpos, qvel, warm, ctrls):
-            m = mx.tree_replace(params)
+            m = model(params)
             d = d0.replace(qpos=qpos, qvel=qvel, qacc_warmstart=warm)
             d, rec = jax.lax.scan(lambda d, u: substep(m, d, u), d, ctrls)
             return (d.qpos, d.qvel, d.qacc_warmstart, d.xpos), rec
 
         def forward(params, qpos, qvel):
-            d = mjx.forward(mx.tree_replace(params), d0.replace(qpos=qpos, qvel=qvel))
+            d = mjx.forward(model(params), d0.replace(qpos=qpos, qvel=qvel))
             return d.xpos
 
         self._rollout = jax.jit(jax.vmap(world))
@@ -336,17 +346,77 @@ class JaxSim(_OwnStateSim):
         )
 
 
-def _strip_contact_sensors(model: mujoco.MjModel, scene: SceneCfg) -> mujoco.MjModel:
-    """The scene's model (gyf's robot or a model file's) with ``model``'s settings, less its contact sensors
-    (MJX-JAX has none on bodies)."""
+def _jax_model(model: mujoco.MjModel, scene: SceneCfg) -> tuple[mujoco.MjModel, np.ndarray]:
+    """The scene's model (gyf's robot or a model file's) for MJX-JAX, with ``model``'s settings: no contact
+    sensors (MJX-JAX has none on bodies), and MuJoCo's box-plane contacts (``_box_corners_on_planes``).
+    Also the (ngeom,) ids in ``model`` of its geoms, whose per-simulation parameters they take."""
     spec = scene_spec(scene)
     for sensor in list(spec.sensors):
         if sensor.type == mujoco.mjtSensor.mjSENS_CONTACT:
             spec.delete(sensor)
-    out = spec.compile()
+    out, geom_of = _box_corners_on_planes(spec)
     out.opt.jacobian, out.opt.impratio = model.opt.jacobian, model.opt.impratio
     out.actuator_forcerange[:] = model.actuator_forcerange
-    return out
+    return out, geom_of
+
+
+def _collide(a: tuple[int, int], b: tuple[int, int]) -> bool:
+    """Whether geoms of (contype, conaffinity) a and b collide, as MuJoCo's bit masks decide."""
+    return bool(a[0] & b[1] or b[0] & a[1])
+
+
+def _box_corners_on_planes(spec: mujoco.MjSpec) -> tuple[mujoco.MjModel, np.ndarray]:
+    """``spec`` compiled with MuJoCo's box-plane contacts for MJX-JAX, and the (ngeom,) ids its geoms
+    had before (a corner's: its box's).
+
+    MuJoCo (``mjc_PlaneBox``) puts a contact at every corner within the margin of the plane, among the
+    four on the box's side towards it (all of them while the box's centre is above the plane);
+    MJX-JAX's convex routine (``plane_convex``) only at those within 1 mm of the deepest, so a box
+    landing on an edge gets one contact where MuJoCo has two or three. Here a sphere of
+    CORNER_RADIUS_M at each corner, with the box's contact parameters and on its body (massless:
+    inertials stay), collides with the planes alone, and the box with everything else it did: it
+    takes a bit of its own (one per contype and conaffinity of such boxes), which the geoms it
+    collided with accept."""
+    model = spec.compile()
+    geoms = list(spec.geoms)
+    old_id = {g: g.id for g in geoms}  # read now: an edit of the spec may reset them until it compiles
+    bits = {g: (g.contype, g.conaffinity) for g in geoms}
+    planes = [g for g in geoms if g.type == mujoco.mjtGeom.mjGEOM_PLANE]
+    body = model.geom_bodyid
+    boxes = [g for g in geoms if g.type == mujoco.mjtGeom.mjGEOM_BOX
+             and any(body[old_id[g]] != body[old_id[p]] and _collide(bits[g], bits[p]) for p in planes)]  # fmt: skip
+    if not boxes:
+        return model, np.arange(model.ngeom)
+    used = np.bitwise_or.reduce([b for pair in bits.values() for b in pair])
+    fresh = (1 << k for k in range(31) if not used >> k & 1)
+    corner_bit = next(fresh)
+    own_bit = {pair: next(fresh) for pair in dict.fromkeys(bits[b] for b in boxes)}
+    plane_contype = int(np.bitwise_or.reduce([bits[p][0] for p in planes]))
+    for g in geoms:
+        if g.type != mujoco.mjtGeom.mjGEOM_PLANE:
+            g.conaffinity |= sum(bit for pair, bit in own_bit.items() if _collide(pair, bits[g]))
+    for p in planes:
+        if any(_collide(bits[b], bits[p]) for b in boxes):
+            p.conaffinity |= corner_bit
+    corner_of = {}
+    for b in boxes:
+        i = old_id[b]
+        b.contype = own_bit[bits[b]]
+        b.conaffinity &= ~plane_contype
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, model.geom_quat[i])
+        contact = {f: getattr(model, f"geom_{f}")[i].tolist() for f in CONTACT_FIELDS}
+        for k in range(8):  # mjc_PlaneBox's order: bit 0 the corner's x sign, bit 1 its y, bit 2 its z
+            corner = model.geom_size[i] * [1 if k >> a & 1 else -1 for a in range(3)]
+            pos = model.geom_pos[i] + rot.reshape(3, 3) @ corner
+            sphere = b.parent.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[CORNER_RADIUS_M, 0, 0], pos=pos,
+                                       contype=corner_bit, conaffinity=0, mass=0, **contact)  # fmt: skip
+            corner_of[sphere] = i
+    out = spec.compile()
+    geom_of = np.empty(out.ngeom, dtype=np.int64)
+    for g, i in (old_id | corner_of).items():
+        geom_of[g.id] = i
+    return out, geom_of
 
 
 def make_mjx_sim(cfg: SimCfg, scene: SceneCfg = SceneCfg()) -> SimBase:
