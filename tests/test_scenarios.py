@@ -8,10 +8,10 @@ from gyf.sim.batch_sim import SimCfg
 from gyf.sim.command import PDCommand
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.kinematics import Kinematics
-from gyf.tasks.modes import STANDING
+from gyf.tasks.modes import STANDING, STANDING_STRAIGHT
 from gyf.tasks.observations import projected_gravity
 from gyf.tasks.scenarios import SCENARIOS, get_scenario
-from gyf.tasks.starts import sample_rising, sample_rolling
+from gyf.tasks.starts import sample_near_standing, sample_rising, sample_rolling
 
 
 def contacts_with_ground(kin, qpos, dz=0.0):
@@ -137,6 +137,20 @@ def test_rising_and_rolling_starts_span_the_path_between_modes():
     for st in (up, over):
         for qpos in st.qpos[:10]:
             assert contacts_with_ground(kin, qpos) == 0 and contacts_with_ground(kin, qpos, -0.0015) > 0
+
+
+def test_straight_standing_starts_stand_in_the_straight_stance_on_the_hind_feet():
+    sc = get_scenario("train_standing_straight")
+    kin = Kinematics(sc.scene)
+    st = sample_near_standing(kin, np.random.default_rng(8), 50, STANDING_STRAIGHT)
+    hind_calves = st.qpos[:, 7:][:, [8, 11]]
+    assert np.abs(hind_calves - (-1.0)).max() <= 0.1 + 1e-12  # the crouch has them at -1.9
+    for qpos in st.qpos[:10]:
+        assert contacts_with_ground(kin, qpos) == 0 and contacts_with_ground(kin, qpos, -0.0015) > 0
+    mix = sc.sample(kin, np.random.default_rng(9), 200)
+    standing = projected_gravity(mix.qpos[:, 3:7])[:, 0] < -0.9  # 2/5 already up
+    assert 0.3 < standing.mean() < 0.55
+    assert np.abs(mix.qpos[standing][:, 7:][:, [8, 11]] + 1.0).max() < 0.2
 
 
 def test_train_plus_adds_standing_falls_to_the_paper_mix():

@@ -98,6 +98,7 @@ SCENARIOS: dict[str, Scenario] = {
         Scenario("train_standing_falls", st.sample_train_standing_falls, _BALL),
         Scenario("standup", st.sample_standup, SceneCfg(), horizon_s=STANDUP_HORIZON_S),
         Scenario("train_standing", st.sample_train_standing, SceneCfg()),
+        Scenario("train_standing_straight", st.sample_train_standing_straight, SceneCfg()),
         Scenario(
             "planner",
             st.sample_planner,

@@ -16,7 +16,7 @@ import numpy as np
 from gyf.robot import go1_constants as c
 from gyf.robot.go1_model import STAGE_HEIGHT_M
 from gyf.tasks.kinematics import Kinematics, axis_angle_quat, pitched_up_quat, quat_mul, tilted_quat, uniform_quat
-from gyf.tasks.modes import REGULAR, REVERSED, STANDING, NominalState
+from gyf.tasks.modes import REGULAR, REVERSED, STANDING, STANDING_STRAIGHT, NominalState
 
 BALL_START_DISTANCE_M = 0.40  # horizontal distance of the ball centre from the robot's CoM at launch
 DROP_CLEARANCE_M = 0.10  # [PAPER] lowest point 0.1 m above the ground
@@ -284,13 +284,13 @@ def sample_standup(kin, rng, k):
     return _near_mode(kin, rng, k, REGULAR, ball=False, max_tilt_rad=0.15, joint_noise_rad=0.1)
 
 
-def sample_near_standing(kin, rng, k):
+def sample_near_standing(kin, rng, k, stance: NominalState = STANDING):
     """Already on the hind feet (tilt <= 0.1 rad, joints +-0.1 rad): the working policy's balance."""
-    return _near_mode(kin, rng, k, STANDING, ball=False, max_tilt_rad=0.1, joint_noise_rad=0.1, clearance_m=0.001)
+    return _near_mode(kin, rng, k, stance, ball=False, max_tilt_rad=0.1, joint_noise_rad=0.1, clearance_m=0.001)
 
 
-def sample_rising(kin, rng, k):
-    """Part-way up: pitched nose-up by 0-90 deg, joints the same fraction of the way from regular to standing.
+def sample_rising(kin, rng, k, stance: NominalState = STANDING):
+    """Part-way up: pitched nose-up by 0-90 deg, joints the same fraction of the way from regular to ``stance``.
 
     Resting on the ground (lowest point 1 mm up), at rest, random heading. These starts spread
     the working policy's training over the whole rise instead of only its two ends.
@@ -299,24 +299,32 @@ def sample_rising(kin, rng, k):
     yaw = rng.uniform(-np.pi, np.pi, size=k)
     pitch = axis_angle_quat(np.array([0.0, 1.0, 0.0]), -frac * np.pi / 2)
     quat = quat_mul(axis_angle_quat(np.array([0.0, 0.0, 1.0]), yaw), pitch)
-    q = REGULAR.q + frac[:, None] * (STANDING.q - REGULAR.q) + rng.uniform(-0.1, 0.1, size=(k, 12))
+    q = REGULAR.q + frac[:, None] * (stance.q - REGULAR.q) + rng.uniform(-0.1, 0.1, size=(k, 12))
     st = base_states(kin.model, k, np.clip(q, c.JOINT_LOWER_RAD, c.JOINT_UPPER_RAD), quat)
     rest_on(kin, st, 0.0, 0.001)
     return st
 
 
-def sample_train_standing(kin, rng, k):
-    """The working policy's training mix: 2/5 near the regular mode, 1/5 part-way up, 2/5 already standing."""
+def sample_train_standing(kin, rng, k, stance: NominalState = STANDING):
+    """The working policy's training mix: 2/5 near the regular mode, 1/5 part-way up, 2/5 already standing
+    (in ``stance``)."""
     return mixture(
         kin,
         rng,
         k,
         [
             (0.4, lambda m: sample_standup(kin, rng, m)),
-            (0.2, lambda m: sample_rising(kin, rng, m)),
-            (0.4, lambda m: sample_near_standing(kin, rng, m)),
+            (0.2, lambda m: sample_rising(kin, rng, m, stance)),
+            (0.4, lambda m: sample_near_standing(kin, rng, m, stance)),
         ],
     )
+
+
+def sample_train_standing_straight(kin, rng, k):
+    """``train_standing`` rising to and standing in the straight stance (calves 3.5 cm clear of the
+    ground) instead of the crouch (2.5 cm), for ``--task.stance straight``: the crouch's starts put
+    the calves where sitting on them is a step away."""
+    return sample_train_standing(kin, rng, k, STANDING_STRAIGHT)
 
 
 def sample_reversed(kin, rng, k):
