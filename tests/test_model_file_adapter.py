@@ -2,6 +2,8 @@
 
 import json
 import re
+import subprocess
+import sys
 import xml.etree.ElementTree as ET
 from dataclasses import replace
 
@@ -424,3 +426,7 @@ def test_gyf_train_planner_takes_model(tmp_path):
     r = run_gyf("train", "planner", "--model", write(tmp_path, root), "--log-dir", tmp_path / "p", timeout=120)
     assert r.returncode == 2 and "has no trunk body" in r.stderr and not (tmp_path / "p").exists()
     assert expand_aliases(PlannerTrainCfg, ["--model", "x.xml"]) == ["--collect.model-file", "x.xml"]
+    # The alias names the planner's config without importing it: the CLI starts without torch.
+    r = subprocess.run([sys.executable, "-c", "import sys, gyf.cli; print('torch' in sys.modules)"],
+                       capture_output=True, text=True, check=True)  # fmt: skip
+    assert r.stdout.strip() == "False"

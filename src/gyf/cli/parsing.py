@@ -11,6 +11,7 @@ import dataclasses
 import io
 import json
 import re
+import sys
 import tomllib
 import typing
 from pathlib import Path
@@ -21,7 +22,6 @@ import tyro
 from gyf.errors import ConfigError, UserError
 from gyf.sim.batch_sim import SimCfg
 from gyf.tasks.rl_task import TaskCfg
-from gyf.training.planner_data import PlannerDataCfg
 
 
 def load_config(cls: type, path: Path, base: Any = None) -> Any:
@@ -106,12 +106,21 @@ def _flag(path: tuple[str, ...]) -> str:
 
 # Short flags for fields deep in a command's config tree, wherever the tree holds one of their owners:
 # the simulation backend, and a training run's robot model (``gyf train NAME --model FILE``, the
-# planner's data collection alike).
-ALIASES: dict[str, tuple[tuple[type, str], ...]] = {
+# planner's data collection alike). An owner given as "module:Class" is looked up only once its
+# module is loaded (a tree holding the class has loaded it): importing the planner's data module
+# would load torch and the controllers at every command's start.
+ALIASES: dict[str, tuple[tuple[type | str, str], ...]] = {
     "backend": ((SimCfg, "backend"),),
     "device": ((SimCfg, "device"),),
-    "model": ((TaskCfg, "model_file"), (PlannerDataCfg, "model_file")),
+    "model": ((TaskCfg, "model_file"), ("gyf.training.planner_data:PlannerDataCfg", "model_file")),
 }
+
+
+def _owner(owner: type | str) -> type | None:
+    if isinstance(owner, type):
+        return owner
+    module, name = owner.split(":")
+    return getattr(sys.modules[module], name) if module in sys.modules else None
 
 
 def expand_aliases(cls: type, argv: list[str]) -> list[str]:
@@ -121,7 +130,8 @@ def expand_aliases(cls: type, argv: list[str]) -> list[str]:
     for a in argv:
         flag, eq, value = a.partition("=")
         owners = ALIASES.get(flag.removeprefix("--"), ()) if flag.startswith("--") else ()
-        path = next(filter(None, (_field_path(cls, *owner) for owner in owners)), None)
+        found = (_field_path(cls, t, name) for owner, name in owners if (t := _owner(owner)) is not None)
+        path = next(filter(None, found), None)
         out.append(_flag(path) + eq + value if path else a)
     return out
 
