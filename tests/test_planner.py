@@ -378,3 +378,27 @@ def test_drop_starts_are_labelled_falling_from_the_first_step():
     # The first step switches away from the working policy a fresh Guardian starts with.
     assert [int(ds.prev_sigma[i]) for i in firsts[2:]] == [Skill.WORKING, Skill.WORKING]
     assert not ds.rollout_ball[2:].any()
+
+
+def test_drop_scenarios_share_the_drops_and_flight_reads_working_until_touchdown():
+    cfg = replace(TINY, rollouts=4, drop_fraction=0.5, drop_scenarios=("drop", "drop_code"), drop_prev_working=True)
+    ds = collect(cfg, show_progress=False)
+    code_start = np.flatnonzero(ds.rollout == 3)[0]
+    # Rollout 3 starts as drop_code does: nose up near vertical (pitch -90 deg +- 69 deg), so the
+    # trunk's forward axis points up and gravity in the body frame has a negative x component.
+    g_x = ds.obs_history[code_start, -OBS_DIM:][GRAVITY][0]
+    assert g_x < -np.sin(np.radians(90 - 69)) + 0.1
+    for r in (2, 3):
+        steps = np.flatnonzero(ds.rollout == r)
+        contact = (ds.obs_history[steps, -OBS_DIM:][:, FOOT_CONTACT] > 0.5).any(axis=1)
+        first_touch = int(np.argmax(contact))
+        assert contact.any() and first_touch > 0
+        # Until a foot is down the input says "working"; the label says transition throughout.
+        assert (ds.prev_sigma[steps[:first_touch]] == Skill.WORKING).all()
+        assert (ds.sigma[steps] == Skill.TRANSITION).all()
+        assert (ds.prev_sigma[steps[first_touch + 1 :]] == ds.sigma[steps[first_touch:-1]]).all()
+
+
+def test_a_drop_scenario_that_is_not_a_drop_is_refused():
+    with pytest.raises(UserError, match="drop-scenarios: 'stage' is not a drop"):
+        collect(replace(TINY, drop_fraction=0.5, drop_scenarios=("stage",)), show_progress=False)

@@ -46,6 +46,8 @@ from gyf.tasks.scenarios import get_scenario
 from gyf.tasks.starts import PLANNER_BALL_PROBABILITY, PLANNER_HORIZON_S, PLANNER_WORKING_S
 from gyf.training.config import cfg_to_dict
 
+DROP_SCENARIOS = ("drop", "drop_code")  # the scenarios that start a robot in the air, at rest
+
 # Rollout ends (``PlannerDataset.rollout_end``).
 END_TIME_CAP = 0
 END_SETTLED_REGULAR = 1
@@ -72,9 +74,16 @@ class PlannerDataCfg:
     """Time after the ball before a rollout is cut."""
     ball_probability: float = PLANNER_BALL_PROBABILITY
     drop_fraction: float = 0.2
-    """Share of the rollouts that start as the ``drop`` scenario does (in the air, any orientation),
-    labelled falling from the first step. Ours, not the paper's: with falls from standing only,
-    the planner kept the working policy through a drop until the impact."""
+    """Share of the rollouts that start as a drop scenario does (``drop_scenarios``), labelled falling
+    from the first step. Ours, not the paper's: with falls from standing only, the planner kept the
+    working policy through a drop until the impact."""
+    drop_scenarios: tuple[str, ...] = ("drop",)
+    """The scenarios the drop rollouts start as, in equal shares: ``drop`` (any orientation) and
+    ``drop_code`` (near upright, which the planner can take for a robot standing on its hind feet)."""
+    drop_prev_working: bool = False
+    """In the drop rollouts, the previous-choice input reads "working" until a foot first touches
+    down: a Guardian whose first step kept the working policy must still hand over in the air (with
+    only the first step so labelled, the planner kept the working policy through near-upright drops)."""
     standing_fraction: float = 0.2
     """Share of the rollouts that start as the ``ball`` scenario does, already standing on the hind
     feet, struck after ``standing_working_s`` (in a share ``ball_probability``). Ours: the paper's
@@ -170,6 +179,13 @@ def collect(cfg: PlannerDataCfg, show_progress: bool = True) -> PlannerDataset:
         raise UserError(f"--collect.ball-probability must be in [0, 1], got {cfg.ball_probability}")
     if not 0.0 <= cfg.drop_fraction < 1.0:
         raise UserError(f"--collect.drop-fraction must be in [0, 1), got {cfg.drop_fraction}")
+    if not cfg.drop_scenarios:
+        raise UserError("--collect.drop-scenarios needs at least one scenario")
+    for name in cfg.drop_scenarios:
+        if name not in DROP_SCENARIOS:
+            raise UserError(
+                f"--collect.drop-scenarios: {name!r} is not a drop (choose from {', '.join(DROP_SCENARIOS)})"
+            )
     if not 0.0 <= cfg.standing_fraction < 1.0 - cfg.drop_fraction:
         raise UserError(f"--collect.standing-fraction must be in [0, 1 - drop fraction), got {cfg.standing_fraction}")
     if cfg.airborne_steps < 0:
@@ -206,10 +222,13 @@ def collect(cfg: PlannerDataCfg, show_progress: bool = True) -> PlannerDataset:
             _collect_pass(cfg, standing_sc, standing, cfg.seed + 2, falling=False, show_progress=show_progress)
         )
         ball_s.append(cfg.standing_working_s)
-    if drops:
-        drop_sc = dataclasses.replace(get_scenario("drop", cfg.model_file), horizon_s=cfg.horizon_s)
-        parts.append(_collect_pass(cfg, drop_sc, drops, cfg.seed + 1, falling=True, show_progress=show_progress))
-        ball_s.append(0.0)  # drops have no ball
+    shares = np.diff(np.round(np.linspace(0, drops, len(cfg.drop_scenarios) + 1)).astype(int))
+    for i, (name, m) in enumerate(zip(cfg.drop_scenarios, shares)):
+        if m:
+            drop_sc = dataclasses.replace(get_scenario(name, cfg.model_file), horizon_s=cfg.horizon_s)
+            seed = cfg.seed + 1 if i == 0 else cfg.seed + 10 + i  # the first keeps the single-drop seed
+            parts.append(_collect_pass(cfg, drop_sc, int(m), seed, falling=True, show_progress=show_progress))
+            ball_s.append(0.0)  # drops have no ball
     if ledges:
         ledge_sc = dataclasses.replace(get_scenario("stage", cfg.model_file), horizon_s=cfg.horizon_s)
         parts.append(_collect_pass(cfg, ledge_sc, ledges, cfg.seed + 3, falling=False, show_progress=show_progress))
@@ -247,6 +266,8 @@ def _collect_pass(cfg: PlannerDataCfg, sc, rollouts: int, seed: int, falling: bo
     stood = np.zeros(n, dtype=bool)
     peak_acc = np.zeros(n)
     prev_h = np.zeros(n)
+    landed = np.zeros(n, dtype=bool)  # a foot has touched down in this rollout
+    in_flight_working = falling and cfg.drop_prev_working
     done_rollouts: list[dict[str, np.ndarray]] = []
     ball, end = [], []
     discarded = 0
@@ -270,6 +291,8 @@ def _collect_pass(cfg: PlannerDataCfg, sc, rollouts: int, seed: int, falling: bo
             # not during the rise itself.
             armed = stood | (env.step_count >= env.disturbance_step)
             lab = labels.step(peak_acc, prev_h, mode, armed, ~env.foot_contact.any(axis=1))
+            landed |= env.foot_contact.any(axis=1)
+            prev_in = np.where(in_flight_working & ~landed, Skill.WORKING, lab.prev_sigma)
             h_in = prev_h + height_rng.normal(0.0, cfg.height_input_noise_m, size=n)
             ids = np.flatnonzero(running)
             buf.write(
@@ -278,7 +301,7 @@ def _collect_pass(cfg: PlannerDataCfg, sc, rollouts: int, seed: int, falling: bo
                 obs_history=obs,
                 cmd=lab.cmd,
                 prev_height_m=h_in,
-                prev_sigma=lab.prev_sigma,
+                prev_sigma=prev_in,
                 sigma=lab.sigma,
                 height_m=h,
                 mode=mode,
@@ -310,6 +333,7 @@ def _collect_pass(cfg: PlannerDataCfg, sc, rollouts: int, seed: int, falling: bo
                     t[restart] = 0
                     fresh[restart] = True
                     stood[restart] = False
+                    landed[restart] = False
                     peak_acc[restart] = 0.0
     return done_rollouts, np.array(ball, dtype=bool), np.array(end, dtype=np.int8), discarded
 
