@@ -290,8 +290,9 @@ def _collect_pass(cfg: PlannerDataCfg, sc, rollouts: int, seed: int, falling: bo
             # A spike counts as a fall once the robot has stood up or the working phase is over,
             # not during the rise itself.
             armed = stood | (env.step_count >= env.disturbance_step)
-            lab = labels.step(peak_acc, prev_h, mode, armed, ~env.foot_contact.any(axis=1))
-            landed |= env.foot_contact.any(axis=1)
+            foot_down = env.foot_contact.any(axis=1)
+            lab = labels.step(peak_acc, prev_h, mode, armed, ~foot_down)
+            landed |= foot_down
             prev_in = np.where(in_flight_working & ~landed, Skill.WORKING, lab.prev_sigma)
             h_in = prev_h + height_rng.normal(0.0, cfg.height_input_noise_m, size=n)
             ids = np.flatnonzero(running)
