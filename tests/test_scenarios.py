@@ -213,6 +213,27 @@ def test_train_code_strikes_only_the_crouched_half_with_the_code_launch():
     assert env.sim.model.geom("ball").size[0] == pytest.approx(0.17)
 
 
+def test_train_code_plus_gives_drops_and_ledge_falls_their_shares_and_strikes_only_the_crouched():
+    sc = get_scenario("train_code_plus")
+    kin = Kinematics(sc.scene)
+    st = sc.sample(kin, np.random.default_rng(4), 600)
+    g = projected_gravity(st.qpos[:, 3:7])
+    lin, ang = st.qvel[:, 0:3], st.qvel[:, 3:6]
+    crouched = (np.abs(g[:, 2]) > 0.99) & (st.qpos[:, 2] < 0.36) & (np.abs(st.qvel).max(axis=1) == 0.0)
+    speed = np.linalg.norm(lin[:, :2], axis=1)
+    # On the hind feet, moving horizontally at the stage's push speed, not turning.
+    pushed = (g[:, 0] < -0.98) & (speed >= 0.5) & (speed <= 1.5) & (lin[:, 2] == 0.0) & (np.abs(ang).max(axis=1) == 0.0)
+    tumbling = np.abs(ang).max(axis=1) > 0.0  # train_air's random spin
+    at_rest = np.abs(st.qvel).max(axis=1) == 0.0
+    falling = at_rest & ~crouched & (g[:, 0] < 0.0)  # the code's near-upright falls, nose up
+    np.testing.assert_array_equal(crouched | pushed | tumbling | falling, True)
+    assert not (crouched & falling).any() and not (pushed & tumbling).any()
+    # 600 draws: a share p is off by more than 4 standard errors with probability < 1e-4.
+    for kind, share in ((crouched, 0.35), (falling, 0.35), (tumbling, 0.15), (pushed, 0.15)):
+        assert abs(kind.mean() - share) < 4 * np.sqrt(share * (1 - share) / 600)
+    np.testing.assert_array_equal(st.strike, crouched)
+
+
 def test_a_higher_stage_puts_the_robot_on_its_top():
     import dataclasses
 

@@ -62,6 +62,21 @@ class Scenario:
 
 
 _BALL = SceneCfg(ball=True)
+
+
+def _code_training(name: str, sample) -> Scenario:
+    """The official recipe's training set-up: its ball, launched at 1 s at the struck starts, 5 s episodes."""
+    return Scenario(
+        name,
+        sample,
+        SceneCfg(ball=True, ball_radius_m=CODE_BALL_RADIUS_M),
+        working_s=WORKING_S,
+        horizon_s=4.0,
+        disturbance="ball",
+        ball_aim="code",
+    )
+
+
 SCENARIOS: dict[str, Scenario] = {
     s.name: s
     for s in (
@@ -79,15 +94,8 @@ SCENARIOS: dict[str, Scenario] = {
         ),
         Scenario("drop", st.sample_drop, SceneCfg()),
         Scenario("drop_code", code.sample_drop_code, SceneCfg()),
-        Scenario(
-            "train_code",
-            code.sample_train_code,
-            SceneCfg(ball=True, ball_radius_m=CODE_BALL_RADIUS_M),
-            working_s=WORKING_S,
-            horizon_s=4.0,
-            disturbance="ball",
-            ball_aim="code",
-        ),
+        _code_training("train_code", code.sample_train_code),
+        _code_training("train_code_plus", code.sample_train_code_plus),
         Scenario("train_air", st.sample_train_air, _BALL),
         Scenario("train_regular", st.sample_train_regular, _BALL),
         Scenario("train_reversed", st.sample_train_reversed, _BALL),

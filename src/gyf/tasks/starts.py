@@ -222,7 +222,7 @@ def _transition_mix(kin, rng, k, ball: bool) -> InitialStates:
     )
 
 
-def _standing_pushed(kin, rng, k) -> InitialStates:
+def sample_standing_pushed(kin, rng, k) -> InitialStates:
     """On the hind feet, lowest point 0-0.4 m up, moving at the stage's push speed (0.5-1.5 m/s) in a
     random horizontal direction: the robot as it leaves the stage's edge."""
     st = sample_near_standing(kin, rng, k)
@@ -248,7 +248,7 @@ def _transition_plus_mix(kin, rng, k, ball: bool, standing_share: float = 0.2) -
         k,
         [
             (1.0 - standing_share, lambda m: _transition_mix(kin, rng, m, ball)),
-            (standing_share / 2, lambda m: _standing_pushed(kin, rng, m)),
+            (standing_share / 2, lambda m: sample_standing_pushed(kin, rng, m)),
             (standing_share / 2, lambda m: _standing_struck(kin, rng, m, ball)),
         ],
     )

@@ -7,7 +7,15 @@ import numpy as np
 from gyf.robot import go1_constants as c
 from gyf.tasks.kinematics import Kinematics, axis_angle_quat, quat_mul
 from gyf.tasks.modes import CODE_BACK, CODE_FRONT, CODE_Q_AVG
-from gyf.tasks.starts import DROP_CLEARANCE_M, InitialStates, base_states, mixture, rest_on
+from gyf.tasks.starts import (
+    DROP_CLEARANCE_M,
+    InitialStates,
+    base_states,
+    mixture,
+    rest_on,
+    sample_standing_pushed,
+    sample_train_air,
+)
 
 CODE_FALL_TILT_RAD = 1.2  # roll U(-1.2, 1.2), pitch -pi/2 + U(-1.2, 1.2), yaw 0
 CODE_CROUCH_HEIGHT_M = 0.268
@@ -70,6 +78,35 @@ def sample_train_code(kin, rng, k):
     """The official code's transition starts: 1/2 falling near upright in the air, 1/2 crouched (regular or reversed) and struck at 1 s."""
     return mixture(
         kin, rng, k, [(0.5, lambda m: _code_init_fall(kin, rng, m)), (0.5, lambda m: _code_crouch(kin, rng, m))]
+    )
+
+
+def _unstruck(st: InitialStates) -> InitialStates:
+    st.strike = np.zeros(len(st.qpos), dtype=bool)
+    return st
+
+
+# Ours, not the code's: the shares of the recipe's starts given to the two kinds of fall the
+# recipe never trains on and the evaluation has (``drop``'s any orientation, ``stage``'s standing).
+CODE_PLUS_AIR_SHARE = 0.15
+CODE_PLUS_LEDGE_SHARE = 0.15
+
+
+def sample_train_code_plus(kin, rng, k):
+    """The recipe's starts with room made for the evaluation's other falls: 0.35 the code's near-upright
+    falls, 0.15 random in the air (``train_air``), 0.35 crouched and struck at 1 s, 0.15 on the hind
+    feet pushed off a ledge (as into ``stage``). Only the crouched starts are struck."""
+    rest = (1.0 - CODE_PLUS_AIR_SHARE - CODE_PLUS_LEDGE_SHARE) / 2
+    return mixture(
+        kin,
+        rng,
+        k,
+        [
+            (rest, lambda m: _code_init_fall(kin, rng, m)),
+            (CODE_PLUS_AIR_SHARE, lambda m: _unstruck(sample_train_air(kin, rng, m))),
+            (rest, lambda m: _code_crouch(kin, rng, m)),
+            (CODE_PLUS_LEDGE_SHARE, lambda m: _unstruck(sample_standing_pushed(kin, rng, m))),
+        ],
     )
 
 
