@@ -28,7 +28,7 @@ from gyf.tasks.actions import (
     offset_to_joint_targets,
 )
 from gyf.tasks.fall_env import EnvCfg
-from gyf.tasks.kinematics import Kinematics
+from gyf.tasks.kinematics import Kinematics, pitched_up_quat
 from gyf.tasks.modes import REGULAR, REVERSED, STANDING
 from gyf.tasks.observations import NoiseCfg
 from gyf.tasks.recovery import RecoveryTask, RecoveryTaskCfg
@@ -435,10 +435,11 @@ def test_resume_keeps_the_checkpoints_model_file(trained, trained_on_file, tmp_p
 
 
 @pytest.mark.parametrize("limit_n,ends", [(10.0, True), (math.inf, False)])
-def test_standing_episode_ends_when_an_upright_robot_kneels(limit_n, ends):
-    """Hind knees folded to -2.75 rad under an upright trunk put the shins on the ground within a few
-    steps (~80 N); with a kneel limit that ends the episode, without one it does not. The robot held in
-    the standing pose has no non-foot ground contact over the same steps."""
+def test_standing_episode_ends_when_a_nose_up_robot_kneels(limit_n, ends):
+    """Hind knees folded to -2.75 rad under a trunk leaning back 28 deg past upright (f_z = 0.88:
+    standing to the classifier, short of the 0.9 that counts as upright) put the shins on the ground
+    at the first step (~38 N); with a kneel limit that ends the episode, without one it does not. The
+    robot held in the standing pose at the same lean has no non-foot ground contact."""
     env = EnvCfg(SimCfg(num_envs=2, nthread=1), NoiseCfg(enabled=False), RandomizationCfg(enabled=False))
     task = StandingTask(StandingTaskCfg(env=env, action_space="offset", kneel_limit_n=limit_n), seed=0)
     task.reset()
@@ -447,16 +448,12 @@ def test_standing_episode_ends_when_an_upright_robot_kneels(limit_n, ends):
     q_target = np.tile(STANDING.q, (2, 1))
     q_target[1, [7, 10]], q_target[1, [8, 11]] = 2.9, -2.75  # RR, RL thigh and calf
     qpos[:, 7:19] = q_target
+    qpos[:, 3:7] = pitched_up_quat(118.0)
     for i in range(2):
         qpos[i, 2] -= kin.lowest_point(qpos[i : i + 1])
     task.env.sim.set_state(np.arange(2), qpos, np.zeros((2, task.env.sim.qvel.shape[1])), q_target)
-    task._was_upright[:] = True
-    contact, done = [], []
-    for _ in range(4):
-        step = task.step(q_target - Q_AVG_RAD)
-        contact.append(task.step_ground_contact_n.copy())
-        done.append(step.done.copy())
-    contact, done = np.array(contact), np.array(done)
-    assert contact[:, 0].max() == 0.0 and not done[:, 0].any()
-    assert contact[:, 1].max() > 50.0
-    assert done[:, 1].any() == ends
+    step = task.step(q_target - Q_AVG_RAD)
+    assert not task._was_upright[0]
+    assert task.step_ground_contact_n[0] == 0.0 and not step.done[0]
+    assert task.step_ground_contact_n[1] > 30.0
+    assert step.done[1] == ends

@@ -21,7 +21,7 @@ import numpy as np
 from gyf.errors import ConfigError
 from gyf.sim.arrays import zeros_like_ns
 from gyf.tasks.fall_env import EnvCfg
-from gyf.tasks.modes import STANDING, STANDING_STRAIGHT, Mode
+from gyf.tasks.modes import STANDING, STANDING_STRAIGHT, Mode, ModeThresholds
 from gyf.tasks.observations import projected_gravity
 from gyf.tasks.rl_task import RLTask, TaskCfg, training_env
 
@@ -71,7 +71,7 @@ class StandingTaskCfg(TaskCfg):
     """The standing pose the rewards pull towards: ``modes.STANDING`` (the shipped policy's) or
     ``modes.STANDING_STRAIGHT`` (straighter hind knees, which need targets past the joint range)."""
     kneel_limit_n: float = math.inf
-    """Once upright, a step whose mean non-foot ground contact passes this ends the episode as a fall:
+    """Nose up (as the evaluation counts standing), a step whose mean non-foot ground contact passes this ends the episode as a fall:
     leaning on the shins (a heel) then costs the rest of the episode (the official code ends its
     standing episodes on trunk and rear-hip contact)."""
 
@@ -93,10 +93,12 @@ class StandingTask(RLTask):
         self._was_upright[ids] = False
 
     def terminated(self) -> np.ndarray:
-        """Fallen (trunk low, nose down), or tipped back or kneeling after having been upright, (n,) bool."""
+        """Fallen (trunk low, nose down), kneeling while nose up, or tipped back after having been upright, (n,) bool."""
         s = self.env.sim
         forward_z = -projected_gravity(s.qpos[:, 3:7])[:, 0]
         self._was_upright |= forward_z > UPRIGHT_FORWARD_Z
         fallen = (s.qpos[:, 2] < FALLEN_HEIGHT_M) | (forward_z < NOSE_DOWN_FORWARD_Z)
-        kneeling = self.step_ground_contact_n > self.cfg.kneel_limit_n
-        return fallen | (self._was_upright & ((forward_z < TIPPED_FORWARD_Z) | kneeling))
+        # Armed as the evaluation counts a robot standing (nose up past gx_nose_up), not only once it
+        # has passed UPRIGHT_FORWARD_Z: a robot leaning forward between the two could kneel unpunished.
+        kneeling = (self.step_ground_contact_n > self.cfg.kneel_limit_n) & (forward_z > ModeThresholds().gx_nose_up)
+        return fallen | kneeling | (self._was_upright & (forward_z < TIPPED_FORWARD_Z))
