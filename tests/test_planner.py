@@ -402,3 +402,30 @@ def test_drop_scenarios_share_the_drops_and_flight_reads_working_until_touchdown
 def test_a_drop_scenario_that_is_not_a_drop_is_refused():
     with pytest.raises(UserError, match="drop-scenarios: 'stage' is not a drop"):
         collect(replace(TINY, drop_fraction=0.5, drop_scenarios=("stage",)), show_progress=False)
+
+
+def test_a_handover_lag_keeps_the_working_policy_driving_and_the_input_says_so():
+    cfg = replace(TINY, rollouts=8, drop_fraction=0.5)  # rollouts 4-7 start in the air, labelled falling
+    lagged = collect(replace(cfg, handover_lag_steps=8), show_progress=False)
+    prompt = collect(cfg, show_progress=False)
+    leads = []
+    for ds in (lagged, prompt):
+        for r in range(4, 8):
+            steps = np.flatnonzero(ds.rollout == r)
+            assert (ds.sigma[steps] == Skill.TRANSITION).all()  # the labels do not lag
+            lead = int(np.argmax(ds.prev_sigma[steps] != Skill.WORKING))  # steps whose input says "working"
+            assert (ds.prev_sigma[steps[lead:]] == Skill.TRANSITION).all()
+            leads.append(lead)
+    # Without a lag only the first step follows the working policy a fresh Guardian starts with; with
+    # one, the working policy drove for U{0..8} steps, and the hold-regular pose it drove in the air
+    # leaves different states behind.
+    assert leads[4:] == [1, 1, 1, 1]
+    assert all(1 <= lead <= 9 for lead in leads[:4]) and max(leads[:4]) > 1
+    longest = 4 + int(np.argmax(leads[:4]))
+    a, b = (np.flatnonzero(ds.rollout == longest) for ds in (lagged, prompt))
+    assert not np.allclose(lagged.obs_history[a[3]], prompt.obs_history[b[3]])
+
+
+def test_a_negative_handover_lag_is_refused():
+    with pytest.raises(UserError, match="handover-lag-steps must be 0"):
+        collect(replace(TINY, handover_lag_steps=-1), show_progress=False)

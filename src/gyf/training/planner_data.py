@@ -96,6 +96,11 @@ class PlannerDataCfg:
     airborne_steps: int = 0
     """Steps with no foot on the ground that label a fall, besides the acceleration rule (0: off).
     Over an edge the trunk is in free fall until the impact, which the acceleration rule misses."""
+    handover_lag_steps: int = 0
+    """Per rollout, the working policy keeps driving for U{0..K} steps after the labels first name
+    the transition controller (the labels still do, and the previous-choice input says what drove):
+    the data then holds the states of a Guardian that handed over late, from which it must still
+    hand over (0: off; ours, a step towards the official code's collection with the planner in the loop)."""
     standing_working_s: float = 2.0
     height_input_noise_m: float = 0.02
     """Std of the Gaussian noise on the previous-height input (about the planner's expected error)."""
@@ -188,6 +193,8 @@ def collect(cfg: PlannerDataCfg, show_progress: bool = True) -> PlannerDataset:
             )
     if not 0.0 <= cfg.standing_fraction < 1.0 - cfg.drop_fraction:
         raise UserError(f"--collect.standing-fraction must be in [0, 1 - drop fraction), got {cfg.standing_fraction}")
+    if cfg.handover_lag_steps < 0:
+        raise UserError(f"--collect.handover-lag-steps must be 0 (off) or positive, got {cfg.handover_lag_steps}")
     if cfg.airborne_steps < 0:
         raise UserError(f"--collect.airborne-steps must be 0 (off) or positive, got {cfg.airborne_steps}")
     if not 0.0 <= cfg.ledge_fraction < 1.0 - cfg.drop_fraction - cfg.standing_fraction:
@@ -252,6 +259,7 @@ def _collect_pass(cfg: PlannerDataCfg, sc, rollouts: int, seed: int, falling: bo
         make_controller(cfg.recovery, n, cfg.recovery_checkpoint),
     )
     height_rng = np.random.default_rng([seed, 1])  # apart from the env's stream
+    lag_rng = np.random.default_rng([seed, 2])
     max_steps = env.horizon_steps
     buf = _RolloutBuffer(n, max_steps)
     labels = LabelStateMachine(n, cfg.airborne_steps)
@@ -268,6 +276,9 @@ def _collect_pass(cfg: PlannerDataCfg, sc, rollouts: int, seed: int, falling: bo
     prev_h = np.zeros(n)
     landed = np.zeros(n, dtype=bool)  # a foot has touched down in this rollout
     in_flight_working = falling and cfg.drop_prev_working
+    lag = lag_rng.integers(0, cfg.handover_lag_steps + 1, size=n)
+    since_fall = np.full(n, -1)  # steps since the labels first named the transition controller
+    prev_drove = np.full(n, int(Skill.WORKING))  # the skill that drove the last step
     done_rollouts: list[dict[str, np.ndarray]] = []
     ball, end = [], []
     discarded = 0
@@ -293,7 +304,10 @@ def _collect_pass(cfg: PlannerDataCfg, sc, rollouts: int, seed: int, falling: bo
             foot_down = env.foot_contact.any(axis=1)
             lab = labels.step(peak_acc, prev_h, mode, armed, ~foot_down)
             landed |= foot_down
-            prev_in = np.where(in_flight_working & ~landed, Skill.WORKING, lab.prev_sigma)
+            since_fall = np.where(since_fall >= 0, since_fall + 1, np.where(lab.sigma == Skill.TRANSITION, 0, -1))
+            late = (lab.sigma == Skill.TRANSITION) & (since_fall < lag)
+            drives = np.where(late, Skill.WORKING, lab.sigma)
+            prev_in = np.where(in_flight_working & ~landed, Skill.WORKING, prev_drove)
             h_in = prev_h + height_rng.normal(0.0, cfg.height_input_noise_m, size=n)
             ids = np.flatnonzero(running)
             buf.write(
@@ -307,7 +321,8 @@ def _collect_pass(cfg: PlannerDataCfg, sc, rollouts: int, seed: int, falling: bo
                 height_m=h,
                 mode=mode,
             )
-            out = env.step(dispatch(lab.sigma, controllers, obs))
+            out = env.step(dispatch(drives, controllers, obs))
+            prev_drove = drives
             obs = out.obs_history
             peak_acc = vec_norm(kinematic_acc(out.record.base_acc_w)).max(axis=1)
             prev_h = h
@@ -336,6 +351,9 @@ def _collect_pass(cfg: PlannerDataCfg, sc, rollouts: int, seed: int, falling: bo
                     stood[restart] = False
                     landed[restart] = False
                     peak_acc[restart] = 0.0
+                    lag[restart] = lag_rng.integers(0, cfg.handover_lag_steps + 1, size=restart.size)
+                    since_fall[restart] = -1
+                    prev_drove[restart] = Skill.WORKING
     return done_rollouts, np.array(ball, dtype=bool), np.array(end, dtype=np.int8), discarded
 
 
