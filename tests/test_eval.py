@@ -4,6 +4,7 @@ import csv
 import json
 
 import numpy as np
+import pytest
 
 from gyf.evaluation.runner import METRIC_KEYS, run_rollouts, write_results
 from gyf.sim.batch_sim import SimCfg
@@ -109,12 +110,28 @@ def test_standup_reports_standing_success():
     assert r.summary["final_mode_fraction"]["regular"] == 1.0
     assert r.contact_series_n.shape == (2, 12 * 50 * 4)
     assert r.summary["stance_non_foot_contact_n"] < 1.0  # on its four feet, nothing else touches
+    assert r.summary["stance_under_5n_fraction"] == 1.0
+    # No rollout stands, so there is no standing stance to average.
+    assert r.summary["stance_of_standing_rollouts"] == {
+        "rollouts": 0,
+        "non_foot_contact_n": None,
+        "under_5n_fraction": None,
+    }
 
 
 def test_standup_reports_the_non_foot_contact_a_robot_leans_on():
     """Holding the reversed pose from a regular start swings the legs up: the trunk ends on the floor."""
     r = run_rollouts("hold-reversed", "standup", 2, seed=0, env_cfg=EnvCfg(SimCfg(num_envs=2)), show_progress=False)
     assert r.summary["stance_non_foot_contact_n"] > 50.0  # a good part of the robot's 12.7 kg
+    assert r.summary["stance_under_5n_fraction"] == 0.0
+
+
+def test_the_standing_rollouts_stance_is_averaged_over_the_rollouts_that_stand():
+    r = run_rollouts("standing", "standup", 2, seed=0, env_cfg=EnvCfg(SimCfg(num_envs=2)), show_progress=False)
+    up = r.summary["stance_of_standing_rollouts"]
+    assert up["rollouts"] == round(2 * r.summary["standing_success_fraction"]) == 2  # the shipped policy rises
+    assert up["non_foot_contact_n"] == pytest.approx(r.summary["stance_non_foot_contact_n"])
+    assert up["under_5n_fraction"] == r.summary["stance_under_5n_fraction"]
 
 
 def test_disturbance_scenarios_report_whether_the_working_phase_held():

@@ -41,6 +41,7 @@ from gyf.tasks.scenarios import Scenario, get_scenario
 
 STANDUP_WITHIN_S = 2.0  # standing_success: standing by then, and still standing at the end
 STANCE_WINDOW_S = 1.0  # the stance's non-foot ground contact: averaged over the last second
+STANCE_TARGET_N = 5.0  # a stance under this counts as on the hind feet alone
 
 
 @dataclass(frozen=True)
@@ -197,6 +198,15 @@ def run_rollouts(
         # it leans on, per rollout averaged over the last second, then over the rollouts.
         last = contact[:, -int(round(STANCE_WINDOW_S / PHYSICS_DT_S)) :].mean(axis=1)
         summary["stance_non_foot_contact_n"] = float(last[ok].mean()) if ok.any() else None
+        # A fallen robot on its four feet adds 0 N to that mean: the share under the stance target,
+        # and the same two figures over the rollouts that stand.
+        summary["stance_under_5n_fraction"] = float((last[ok] < STANCE_TARGET_N).mean()) if ok.any() else None
+        up = success & ok
+        summary["stance_of_standing_rollouts"] = {
+            "rollouts": int(up.sum()),
+            "non_foot_contact_n": float(last[up].mean()) if up.any() else None,
+            "under_5n_fraction": float((last[up] < STANCE_TARGET_N).mean()) if up.any() else None,
+        }
     states = RolloutStates(qpos_all, ball_all) if record_states else None
     return EvalResult(summary, peaks, paper_peaks, final_mode, unstable_all, contact, torque, peak_body, wall, states)
 
