@@ -234,6 +234,18 @@ def test_train_code_plus_gives_drops_and_ledge_falls_their_shares_and_strikes_on
     np.testing.assert_array_equal(st.strike, crouched)
 
 
+def test_train_code_noball_starts_all_fall_near_upright_in_the_air_unstruck():
+    sc = get_scenario("train_code_noball")
+    kin = Kinematics(sc.scene)
+    st = sc.sample(kin, np.random.default_rng(4), 300)
+    g = projected_gravity(st.qpos[:, 3:7])
+    assert (np.abs(st.qvel).max(axis=1) == 0.0).all()  # released at rest
+    assert (g[:, 0] < 0.0).all()  # nose up: pitch -90 deg +- 69 deg puts the body x axis above level
+    # The code's 0.6 cos(offset) + U(0, 0.15) m, lifted to clear the floor by 1 cm where needed.
+    assert min(kin.lowest_point(q) for q in st.qpos) >= 0.01 - 1e-9
+    assert not st.strike.any()
+
+
 def test_a_higher_stage_puts_the_robot_on_its_top():
     import dataclasses
 

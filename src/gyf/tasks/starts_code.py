@@ -81,6 +81,12 @@ def sample_train_code(kin, rng, k):
     )
 
 
+def sample_train_code_noball(kin, rng, k):
+    """The ablation's starts for the recipe (paper, "GYF w/o transition": in the air, never struck):
+    all of them the code's near-upright falls, none crouched near a stable mode."""
+    return _code_init_fall(kin, rng, k)
+
+
 def _unstruck(st: InitialStates) -> InitialStates:
     st.strike = np.zeros(len(st.qpos), dtype=bool)
     return st
