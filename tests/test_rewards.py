@@ -178,6 +178,17 @@ def test_code_kernels_reward_the_mode_the_trunk_faces_and_switch_off_in_the_dead
     assert code_orientation(side)[0] == pytest.approx(0.36)
 
 
+def test_mode_at_rest_rewards_a_still_trunk_in_a_mode_only():
+    from gyf.tasks.rewards import mode_at_rest
+
+    still = ctx(ang_vel_b=np.array([[0.0, 0.0, 0.0]]))
+    rocking = ctx(ang_vel_b=np.array([[1.0, 1.0, 0.0]]))  # ||omega||^2 = 2 rad^2/s^2
+    side = ctx(gravity_b=np.array([[0.0, -0.8, -0.6]]), ang_vel_b=np.array([[0.0, 0.0, 0.0]]))
+    assert mode_at_rest(still)[0] == pytest.approx(1.0)
+    assert mode_at_rest(rocking)[0] == pytest.approx(np.exp(-2.0))
+    assert mode_at_rest(side)[0] == 0.0  # in the dead band, no mode to rest in
+
+
 def test_code_impact_terms_square_the_vertical_forces():
     from gyf.tasks.rewards import code_collision, code_joint_limits, code_net_force, code_yank
 

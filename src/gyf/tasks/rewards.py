@@ -223,6 +223,7 @@ def balance_hind_feet_air(ctx: RewardContext) -> np.ndarray:
 
 CODE_FLAT_GZ = 0.6  # |g_z| above this: a flat mode's target applies (the code's dead band)
 CODE_POSE_SCALE_RAD2 = 20.0
+MODE_REST_SCALE_RAD2_S2 = 1.0  # a trunk turning at 1 rad/s earns e^-1 of mode_at_rest
 CODE_FOOT_HEIGHT_SCALE = 10.0  # 1/m²
 CODE_SOFT_LIMIT_FRACTION = 0.975
 _CODE_LIMIT_MID = (c.JOINT_LOWER_RAD + c.JOINT_UPPER_RAD) / 2
@@ -254,6 +255,13 @@ def code_joint_pose(ctx: RewardContext) -> np.ndarray:
 def code_foot_height(ctx: RewardContext) -> np.ndarray:
     """exp(-10 sum_f z_f²) where |g_z| > 0.6, else 0: feet, not links, on the ground."""
     return _flat(ctx) * xp_of(ctx.q).exp(-CODE_FOOT_HEIGHT_SCALE * (ctx.foot_height_m**2).sum(axis=-1))
+
+
+def mode_at_rest(ctx: RewardContext) -> np.ndarray:
+    """exp(-||omega_b||² / 1 rad²/s²) where |g_z| > 0.6, else 0 (ours, not the code's): a robot that
+    lands in a mode and keeps rocking there never counts as settled, so the recovery never starts."""
+    xp = xp_of(ctx.ang_vel_b)
+    return _flat(ctx) * xp.exp(-(ctx.ang_vel_b**2).sum(axis=-1) / MODE_REST_SCALE_RAD2_S2)
 
 
 def code_collision(ctx: RewardContext) -> np.ndarray:
@@ -306,6 +314,7 @@ TERMS = {
         code_height,
         code_joint_pose,
         code_foot_height,
+        mode_at_rest,
         code_collision,
         code_net_force,
         code_yank,

@@ -39,9 +39,11 @@ class CodeTransitionRewardScales:
     smooth_torque: float = -1.0e-5
     smooth_action_rate: float = -5.0e-3
     code_joint_limits: float = -10.0
-    # Not the code's: ours to A/B against it (the evaluated quantity itself, its mean and its peak).
+    # Not the code's: ours to A/B against it (the evaluated quantity itself, its mean and its peak;
+    # stillness once in a mode, so that the planner's settled test can fire).
     safety_ground_contact: float = 0.0
     safety_ground_contact_peak: float = 0.0
+    mode_at_rest: float = 0.0
 
 
 @dataclass(frozen=True)
