@@ -260,8 +260,7 @@ def code_foot_height(ctx: RewardContext) -> np.ndarray:
 def mode_at_rest(ctx: RewardContext) -> np.ndarray:
     """exp(-||omega_b||² / 1 rad²/s²) where |g_z| > 0.6, else 0 (ours, not the code's): a robot that
     lands in a mode and keeps rocking there never counts as settled, so the recovery never starts."""
-    xp = xp_of(ctx.ang_vel_b)
-    return _flat(ctx) * xp.exp(-(ctx.ang_vel_b**2).sum(axis=-1) / MODE_REST_SCALE_RAD2_S2)
+    return _flat(ctx) * xp_of(ctx.ang_vel_b).exp(-balance_angular_velocity(ctx) / MODE_REST_SCALE_RAD2_S2)
 
 
 def code_collision(ctx: RewardContext) -> np.ndarray:
