@@ -246,6 +246,33 @@ def test_train_code_noball_starts_all_fall_near_upright_in_the_air_unstruck():
     assert not st.strike.any()
 
 
+def test_train_code_drops_gives_each_kind_of_start_its_share_and_strikes_only_the_crouched():
+    from gyf.tasks.modes import REGULAR
+
+    sc = get_scenario("train_code_drops")
+    kin = Kinematics(sc.scene)
+    st = sc.sample(kin, np.random.default_rng(6), 600)
+    g = projected_gravity(st.qpos[:, 3:7])
+    at_rest = np.abs(st.qvel).max(axis=1) == 0.0
+    speed = np.linalg.norm(st.qvel[:, :2], axis=1)
+    pushed = (g[:, 0] < -0.98) & (speed >= 0.5) & (speed <= 1.5)
+    hips_zero = (st.qpos[:, 7:19][:, [0, 3, 6, 9]] == 0.0).all(axis=1)  # the code's starts keep the hips at 0
+    dropped = at_rest & ~hips_zero
+    crouched = at_rest & hips_zero & (np.abs(g[:, 2]) > 0.99) & (st.qpos[:, 2] < 0.36)
+    falling = at_rest & hips_zero & (g[:, 0] < 0.0)
+    np.testing.assert_array_equal(pushed | dropped | crouched | falling, True)
+    assert not (crouched & falling).any() and not (pushed & at_rest).any()
+    for kind, share in ((falling, 0.25), (crouched, 0.35), (dropped, 0.25), (pushed, 0.15)):
+        assert abs(kind.mean() - share) < 4 * np.sqrt(share * (1 - share) / 600)
+    np.testing.assert_array_equal(st.strike, crouched)
+    # The drops: about the regular pose, lowest point 0.05-0.4 m up, and at every orientation (both
+    # upside down and upright among them).
+    assert np.abs(st.qpos[dropped, 7:19] - REGULAR.q).max() <= 0.2 + 1e-12
+    low = np.array([kin.lowest_point(q) for q in st.qpos[dropped]])
+    assert low.min() >= 0.05 - 1e-9 and low.max() <= 0.4 + 1e-9
+    assert g[dropped, 2].min() < -0.9 and g[dropped, 2].max() > 0.9
+
+
 def test_a_higher_stage_puts_the_robot_on_its_top():
     import dataclasses
 

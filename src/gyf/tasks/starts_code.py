@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from gyf.robot import go1_constants as c
-from gyf.tasks.kinematics import Kinematics, axis_angle_quat, quat_mul
-from gyf.tasks.modes import CODE_BACK, CODE_FRONT, CODE_Q_AVG
+from gyf.tasks.kinematics import Kinematics, axis_angle_quat, quat_mul, uniform_quat
+from gyf.tasks.modes import CODE_BACK, CODE_FRONT, CODE_Q_AVG, REGULAR
 from gyf.tasks.starts import (
     DROP_CLEARANCE_M,
     InitialStates,
@@ -112,6 +112,45 @@ def sample_train_code_plus(kin, rng, k):
             (CODE_PLUS_AIR_SHARE, lambda m: _unstruck(sample_train_air(kin, rng, m))),
             (rest, lambda m: _code_crouch(kin, rng, m)),
             (CODE_PLUS_LEDGE_SHARE, lambda m: _unstruck(sample_standing_pushed(kin, rng, m))),
+        ],
+    )
+
+
+# Ours: the shares of ``train_code_drops``. ``drop`` (any orientation) is the one evaluation fall
+# the recipe's policy lands too hard on by itself; ``train_air``'s random joints and spin did not help it.
+CODE_DROPS_FALL_SHARE = 0.25
+CODE_DROPS_CROUCH_SHARE = 0.35
+CODE_DROPS_DROP_SHARE = 0.25
+CODE_DROPS_LEDGE_SHARE = 0.15
+DROP_LIKE_JOINT_NOISE_RAD = 0.2
+DROP_LIKE_CLEARANCE_M = (0.05, 0.4)
+
+
+def _drop_like(kin: Kinematics, rng: np.random.Generator, k: int) -> InitialStates:
+    """Like ``drop`` but wider: any orientation, the regular pose +- 0.2 rad per joint, at rest, the
+    lowest point 0.05-0.4 m up; not struck."""
+    q = REGULAR.q + rng.uniform(-DROP_LIKE_JOINT_NOISE_RAD, DROP_LIKE_JOINT_NOISE_RAD, size=(k, 12))
+    st = base_states(kin.model, k, np.clip(q, c.JOINT_LOWER_RAD, c.JOINT_UPPER_RAD), uniform_quat(rng, k))
+    for i, h in enumerate(rng.uniform(*DROP_LIKE_CLEARANCE_M, size=k)):
+        st.qpos[i, 2] = 0.0
+        st.qpos[i, 2] = h - kin.lowest_point(st.qpos[i])
+    st.strike = np.zeros(k, dtype=bool)
+    return st
+
+
+def sample_train_code_drops(kin, rng, k):
+    """The recipe's starts with room for any-orientation drops and ledge falls: 0.25 the code's
+    near-upright falls, 0.35 crouched and struck at 1 s, 0.25 dropped at any orientation in about the
+    regular pose, 0.15 on the hind feet pushed off a ledge. Only the crouched starts are struck."""
+    return mixture(
+        kin,
+        rng,
+        k,
+        [
+            (CODE_DROPS_FALL_SHARE, lambda m: _code_init_fall(kin, rng, m)),
+            (CODE_DROPS_CROUCH_SHARE, lambda m: _code_crouch(kin, rng, m)),
+            (CODE_DROPS_DROP_SHARE, lambda m: _drop_like(kin, rng, m)),
+            (CODE_DROPS_LEDGE_SHARE, lambda m: _unstruck(sample_standing_pushed(kin, rng, m))),
         ],
     )
 
