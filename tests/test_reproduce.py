@@ -20,7 +20,9 @@ from gyf.evaluation.report.stats import (
     mean_std,
     mean_trajectory,
     phase_coordinates,
+    phase_regions,
     reduction_pct,
+    region_visits,
 )
 from gyf.robot.go1_model import SceneCfg
 from gyf.sim.batch_sim import SUBSTEPS
@@ -81,6 +83,24 @@ def test_phase_coordinates_and_their_average_over_stable_rollouts():
     # (thigh, g_z) per step: ((0.9 + 2.5) / 2, (-1 + 1) / 2), ((1.5 + 4) / 2, (0 + 1) / 2)
     np.testing.assert_allclose(curve, [[1.7, 0.0], [2.75, 0.5]], atol=1e-12)
     assert np.isnan(mean_trajectory(gz, thigh, ok=np.zeros(3, dtype=bool))).all()
+
+
+def test_region_visits_count_a_rollout_once_it_has_a_sample_inside_a_region():
+    regions = phase_regions()
+    # A: g_z -1..-0.8, the regular pose's mean thigh (0.9) +- 0.5; C: g_z 0.8..1, the reversed pose's (pi + 0.9) +- 0.5.
+    assert regions[0][1] == (-1.0, -0.8) and regions[2][1] == (0.8, 1.0)
+    assert regions[0][2] == pytest.approx((0.4, 1.4)) and regions[2][2] == pytest.approx(
+        (np.pi + 0.9 - 0.5, np.pi + 0.9 + 0.5)
+    )
+    gz = np.array([[-0.9, 0.0, 0.9], [-0.9, -0.6, -0.9], [0.9, 0.9, 0.9], [-0.79, 0.0, 0.79]])
+    thigh = np.array([[0.9, 2.0, 4.0], [0.9, 2.0, 3.0], [1.0, 2.0, 3.0], [0.9, 2.0, 4.0]])
+    visits = region_visits(gz, thigh, regions)
+    # 0: A, then B (g_z 0, thighs 2.0 inside the standing pose's 1.76 +- 0.5), then C; 1: A only (g_z -0.6
+    # is in no band, g_z -0.9 with the thighs at 3 in no region); 2: g_z in C's band, the thighs never in C's
+    # range; 3: just outside A's and C's bands, B in the middle.
+    np.testing.assert_array_equal(
+        visits, [[True, True, True], [True, False, False], [False, False, False], [False, True, False]]
+    )
 
 
 def test_mean_and_std_ignore_the_padding_and_unstable_rows():

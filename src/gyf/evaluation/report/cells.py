@@ -22,7 +22,15 @@ from gyf.controllers.handover import needs_stand_in
 from gyf.controllers.registry import policies_used
 from gyf.errors import UserError
 from gyf.evaluation.report.paper import ABLATION_WINDOW_S, BALL3, PHASE_CONTROLLERS, TABLE_I_EXTRA, TABLE_I_SCENARIOS
-from gyf.evaluation.report.stats import align_from, ball_gone_substep, mean_std, mean_trajectory, phase_coordinates
+from gyf.evaluation.report.stats import (
+    align_from,
+    ball_gone_substep,
+    mean_std,
+    mean_trajectory,
+    phase_coordinates,
+    phase_regions,
+    region_visits,
+)
 from gyf.evaluation.runner import EvalResult, rollout_progress, run_rollouts
 from gyf.files import sha256_file
 from gyf.policy_store import shipped_policy_path
@@ -33,7 +41,7 @@ from gyf.tasks.registry import SHIPPED_POLICIES
 from gyf.tasks.scenarios import Scenario, get_scenario
 from gyf.tasks.starts import PHASE_STARTS, RELEASE_PITCHES_DEG
 
-CELL_FORMAT = 2  # raised when what a cell stores changes, so old caches rerun
+CELL_FORMAT = 3  # raised when what a cell stores changes, so old caches rerun
 REQUIRED_POLICIES = ("standing", "transition", "recovery", "planner")
 ABLATION_POLICY = "transition_noball"
 # How each policy file is made (the first thing a user sees when one is missing).
@@ -190,9 +198,15 @@ def is_cached(d: Path, key: dict) -> bool:
 
 
 def reduce_phase(cell: Cell, result: EvalResult) -> dict[str, np.ndarray]:
-    """``phase`` (K + 1, 2): the mean (thigh, g_z) trajectory over the stable rollouts."""
+    """``phase`` (K + 1, 2): the mean (thigh, g_z) trajectory over the stable rollouts;
+    ``region_visits`` (R,): the share of them whose trajectory enters each of ``phase_regions()``;
+    ``regular_and_reversed`` (): the share that enters both A (regular) and C (reversed)."""
     gz, thigh = phase_coordinates(result.states.qpos)
-    return {"phase": mean_trajectory(gz, thigh, ~result.unstable)}
+    ok = ~result.unstable
+    visits = region_visits(gz[ok], thigh[ok], phase_regions())  # (n, 3): A, B, C
+    share = visits.mean(axis=0) if ok.any() else np.full(visits.shape[1], np.nan)
+    both = float((visits[:, 0] & visits[:, 2]).mean()) if ok.any() else np.nan
+    return {"phase": mean_trajectory(gz, thigh, ok), "region_visits": share, "regular_and_reversed": np.array(both)}
 
 
 def reduce_ball3(cell: Cell, result: EvalResult) -> dict[str, np.ndarray]:

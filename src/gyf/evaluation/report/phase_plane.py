@@ -8,29 +8,9 @@ from gyf.evaluation import plots
 from gyf.evaluation.report.cells import ReproduceCfg, cell_dir, reduced, summary
 from gyf.evaluation.report.markdown import MODES_HEAD, md_table, modes, write_csv
 from gyf.evaluation.report.paper import METHODS, PHASE_CONTROLLERS
-from gyf.evaluation.report.stats import THIGH_JOINTS
+from gyf.evaluation.report.stats import REGION_THIGH_HALF_WIDTH_RAD, phase_regions
 from gyf.sim.batch_sim import CONTROL_DT_S
-from gyf.tasks.modes import REGULAR, REVERSED, STANDING, ModeThresholds
 from gyf.tasks.starts import PHASE_STARTS
-
-# Phase-plane attraction regions: the classifier's g_z bands (``ModeThresholds``) times the mode's
-# nominal mean thigh angle +- this; drawn to read the plot, not computed basins of attraction.
-REGION_THIGH_HALF_WIDTH_RAD = 0.5
-
-
-def phase_regions(th: ModeThresholds = ModeThresholds()) -> list[plots.Region]:
-    """The three attraction regions as (label, g_z range, mean-thigh range rad), the paper's A, B, C."""
-    w = REGION_THIGH_HALF_WIDTH_RAD
-
-    def thigh(nominal) -> tuple[float, float]:
-        m = float(nominal.q[THIGH_JOINTS].mean())
-        return (m - w, m + w)
-
-    return [
-        ("A regular", (-1.0, -th.gz_flat), thigh(REGULAR)),
-        ("B standing", (-th.gz_upright, th.gz_upright), thigh(STANDING)),
-        ("C reversed", (th.gz_flat, 1.0), thigh(REVERSED)),
-    ]
 
 
 def phase_plane(cfg: ReproduceCfg) -> str:
@@ -40,13 +20,16 @@ def phase_plane(cfg: ReproduceCfg) -> str:
         label = METHODS[c][0]
         panels[label] = {}
         for start, (name, _) in PHASE_STARTS.items():
-            curve = reduced(cell_dir(cfg.out, c, name))["phase"]  # (T, 2)
+            r = reduced(cell_dir(cfg.out, c, name))
+            curve = r["phase"]  # (T, 2)
             panels[label][start] = curve
             t = np.arange(len(curve)) * CONTROL_DT_S
             csv_rows += [[c, start, f"{ti:.2f}", f"{x:.4f}", f"{y:.4f}"] for ti, (x, y) in zip(t, curve)]
             (x0, y0), (x1, y1) = curve[0], curve[-1]
             final = modes(summary(cfg, c, name))
-            ends.append([label, start, f"{y0:+.2f}, {x0:.2f}", f"{y1:+.2f}, {x1:.2f}", final])
+            visits = " / ".join(f"{100 * v:.0f}" for v in r["region_visits"])
+            both = f"{100 * float(r['regular_and_reversed']):.1f} %"
+            ends.append([label, start, f"{y0:+.2f}, {x0:.2f}", f"{y1:+.2f}, {x1:.2f}", f"{visits} %", both, final])
     write_csv(cfg.out / "phase_plane.csv", ["controller", "start", "t_s", "mean_thigh_rad", "gravity_z"], csv_rows)
     regions = phase_regions()
     plots.phase_plane_figure(
@@ -73,9 +56,21 @@ def phase_plane(cfg: ReproduceCfg) -> str:
         "Shaded regions (the paper's A, B, C) are the mode classifier's g_z bands times the nominal pose's mean thigh "
         f"angle ± {REGION_THIGH_HALF_WIDTH_RAD} rad, drawn to read the plot, not computed basins: {region_txt}.",
         "",
-        *md_table(["method", "start", "start g_z, thigh", "end g_z, thigh", MODES_HEAD], ends),
+        *md_table(
+            [
+                "method",
+                "start",
+                "start g_z, thigh",
+                "end g_z, thigh",
+                "entered A / B / C",
+                "entered A and C",
+                MODES_HEAD,
+            ],
+            ends,
+        ),
         "",
-        "The paper's figure shows GYF moving between regions and the Standing policy never reaching C (reversed). "
+        '"Entered": the share of the stable rollouts with at least one 50 Hz sample inside the region. The paper\'s '
+        "figure shows GYF moving between regions and the Standing policy never reaching C (reversed). "
         "CSV: `phase_plane.csv`.",
     ]
     return "\n".join(md) + "\n"

@@ -4,10 +4,39 @@ from __future__ import annotations
 
 import numpy as np
 
+from gyf.evaluation.plots import Region
 from gyf.sim.batch_sim import SUBSTEPS
+from gyf.tasks.modes import REGULAR, REVERSED, STANDING, ModeThresholds
 from gyf.tasks.observations import projected_gravity
 
 THIGH_JOINTS = np.array([1, 4, 7, 10])  # thigh of FR, FL, RR, RL in the 12 joints
+
+# Phase-plane attraction regions: the classifier's g_z bands (``ModeThresholds``) times the mode's
+# nominal mean thigh angle +- this; drawn to read the plot, not computed basins of attraction.
+REGION_THIGH_HALF_WIDTH_RAD = 0.5
+
+
+def phase_regions(th: ModeThresholds = ModeThresholds()) -> list[Region]:
+    """The three attraction regions, the paper's A (regular), B (standing), C (reversed), in that order."""
+    w = REGION_THIGH_HALF_WIDTH_RAD
+
+    def thigh(nominal) -> tuple[float, float]:
+        m = float(nominal.q[THIGH_JOINTS].mean())
+        return (m - w, m + w)
+
+    return [
+        ("A regular", (-1.0, -th.gz_flat), thigh(REGULAR)),
+        ("B standing", (-th.gz_upright, th.gz_upright), thigh(STANDING)),
+        ("C reversed", (th.gz_flat, 1.0), thigh(REVERSED)),
+    ]
+
+
+def region_visits(gravity_z: np.ndarray, thigh_rad: np.ndarray, regions: list[Region]) -> np.ndarray:
+    """(N, T) g_z and mean thigh angle -> (N, R): whether each rollout's trajectory has a sample inside each region."""
+    inside = [
+        (gravity_z >= g[0]) & (gravity_z <= g[1]) & (thigh_rad >= q[0]) & (thigh_rad <= q[1]) for _, g, q in regions
+    ]
+    return np.stack([m.any(axis=1) for m in inside], axis=1)
 
 
 def reduction_pct(ours: float, baseline: float) -> float | None:
