@@ -51,16 +51,18 @@ def base_states(model: mujoco.MjModel, k: int, q: np.ndarray, quat: np.ndarray) 
     return InitialStates(qpos=qpos, qvel=np.zeros((k, model.nv)), q_target=np.broadcast_to(q, (k, 12)).copy())
 
 
-def rest_on(kin: Kinematics, st: InitialStates, ground_z: float, clearance: float) -> None:
-    """Shift each robot vertically so its lowest point is ``clearance`` above ``ground_z`` (a level
-    stage top), or, for ``ground_z`` 0, above the floor, along its normal if the floor is tilted."""
+def rest_on(kin: Kinematics, st: InitialStates, ground_z: float, clearance: float | np.ndarray) -> None:
+    """Shift each robot vertically so its lowest point is ``clearance`` (one for all, or (k,) one per
+    robot) above ``ground_z`` (a level stage top), or, for ``ground_z`` 0, above the floor, along its
+    normal if the floor is tilted."""
     normal = np.array(kin.scene.floor_normal) if ground_z == 0.0 and kin.scene.floor_slope_deg else None
+    clear = np.broadcast_to(clearance, (len(st.qpos),))
     for i in range(len(st.qpos)):
         st.qpos[i, 2] = 0.0
         if normal is None:
-            st.qpos[i, 2] = ground_z + clearance - kin.lowest_point(st.qpos[i])
+            st.qpos[i, 2] = ground_z + clear[i] - kin.lowest_point(st.qpos[i])
         else:
-            st.qpos[i, 2] = (clearance - kin.lowest_point(st.qpos[i], normal)) / normal[2]
+            st.qpos[i, 2] = (clear[i] - kin.lowest_point(st.qpos[i], normal)) / normal[2]
 
 
 def ball_launch(

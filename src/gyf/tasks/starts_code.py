@@ -128,13 +128,10 @@ DROP_LIKE_CLEARANCE_M = (0.05, 0.4)
 
 def _drop_like(kin: Kinematics, rng: np.random.Generator, k: int) -> InitialStates:
     """Like ``drop`` but wider: any orientation, the regular pose +- 0.2 rad per joint, at rest, the
-    lowest point 0.05-0.4 m up; not struck."""
+    lowest point 0.05-0.4 m up."""
     q = REGULAR.q + rng.uniform(-DROP_LIKE_JOINT_NOISE_RAD, DROP_LIKE_JOINT_NOISE_RAD, size=(k, 12))
     st = base_states(kin.model, k, np.clip(q, c.JOINT_LOWER_RAD, c.JOINT_UPPER_RAD), uniform_quat(rng, k))
-    for i, h in enumerate(rng.uniform(*DROP_LIKE_CLEARANCE_M, size=k)):
-        st.qpos[i, 2] = 0.0
-        st.qpos[i, 2] = h - kin.lowest_point(st.qpos[i])
-    st.strike = np.zeros(k, dtype=bool)
+    rest_on(kin, st, 0.0, rng.uniform(*DROP_LIKE_CLEARANCE_M, size=k))
     return st
 
 
@@ -149,7 +146,7 @@ def sample_train_code_drops(kin, rng, k):
         [
             (CODE_DROPS_FALL_SHARE, lambda m: _code_init_fall(kin, rng, m)),
             (CODE_DROPS_CROUCH_SHARE, lambda m: _code_crouch(kin, rng, m)),
-            (CODE_DROPS_DROP_SHARE, lambda m: _drop_like(kin, rng, m)),
+            (CODE_DROPS_DROP_SHARE, lambda m: _unstruck(_drop_like(kin, rng, m))),
             (CODE_DROPS_LEDGE_SHARE, lambda m: _unstruck(sample_standing_pushed(kin, rng, m))),
         ],
     )
