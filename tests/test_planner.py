@@ -19,6 +19,7 @@ from gyf.controllers.planner import (
 )
 from gyf.controllers.planner_rules import (
     FALL_ACC_M_S2,
+    INITIAL_HEIGHT_M,
     LOW_HEIGHT_M,
     SETTLE_STEPS,
     LabelStateMachine,
@@ -378,6 +379,15 @@ def test_drop_starts_are_labelled_falling_from_the_first_step():
     # The first step switches away from the working policy a fresh Guardian starts with.
     assert [int(ds.prev_sigma[i]) for i in firsts[2:]] == [Skill.WORKING, Skill.WORKING]
     assert not ds.rollout_ball[2:].any()
+    # The first previous-height input is the Guardian's start value (the regular mode's 0.30 m) plus
+    # the 2 cm noise, wherever the robot starts: a drop's CoM is higher, and the planner must see that.
+    first_in = ds.prev_height_m[firsts]
+    assert np.abs(first_in - INITIAL_HEIGHT_M).max() < 5 * TINY.height_input_noise_m
+    assert (ds.height_m[firsts[2:]] > INITIAL_HEIGHT_M + 0.05).all()
+    told = collect(replace(TINY, rollouts=4, drop_fraction=0.5, true_first_height=True), show_progress=False)
+    np.testing.assert_array_equal(told.height_m, ds.height_m)  # the input does not change the rollouts
+    err = told.prev_height_m[firsts] - told.height_m[firsts]
+    assert np.abs(err).max() < 5 * TINY.height_input_noise_m
 
 
 def test_drop_scenarios_share_the_drops_and_flight_reads_working_until_touchdown():

@@ -12,7 +12,9 @@ Per step the dataset holds the planner's inputs (observation history, cmd, previ
 height, previous target) and targets (skill, CoM height). The previous height input is the
 true whole-body CoM height of the step before plus Gaussian noise of
 ``height_input_noise_m``: at run time the planner is fed its own estimate, which is off by
-about its error, and the noise keeps it from trusting the input more than that.
+about its error, and the noise keeps it from trusting the input more than that. A rollout's
+first step gets the Guardian's start value instead (``INITIAL_HEIGHT_M``, plus the noise), from
+which the planner must find the true height itself.
 
 Saved as one ``.npz`` (no pickles) with the collection config and summary statistics as
 JSON strings inside (``config_json``, ``stats_json``); the seed fixes every number.
@@ -32,7 +34,7 @@ import numpy as np
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from gyf.controllers.guardian import dispatch
-from gyf.controllers.planner_rules import NUM_SKILLS, LabelStateMachine, Skill
+from gyf.controllers.planner_rules import INITIAL_HEIGHT_M, NUM_SKILLS, LabelStateMachine, Skill
 from gyf.controllers.registry import make_controller
 from gyf.errors import UserError
 from gyf.files import sha256_file
@@ -104,6 +106,10 @@ class PlannerDataCfg:
     standing_working_s: float = 2.0
     height_input_noise_m: float = 0.02
     """Std of the Gaussian noise on the previous-height input (about the planner's expected error)."""
+    true_first_height: bool = False
+    """Feed a rollout's first step the true CoM height as its previous-height input instead of the
+    Guardian's start value (``INITIAL_HEIGHT_M``), as ``checkpoints/planner_final/`` was collected: that
+    planner kept the working policy through the first steps of near-upright drops."""
     model_file: Path | None = None
     """Another Go1's MJCF (joints named FR_hip_joint ... RL_calf_joint) to collect on instead of gyf's model."""
 
@@ -308,7 +314,10 @@ def _collect_pass(cfg: PlannerDataCfg, sc, rollouts: int, seed: int, falling: bo
             late = (lab.sigma == Skill.TRANSITION) & (since_fall < lag)
             drives = np.where(late, Skill.WORKING, lab.sigma)
             prev_in = np.where(in_flight_working & ~landed, Skill.WORKING, prev_drove)
-            h_in = prev_h + height_rng.normal(0.0, cfg.height_input_noise_m, size=n)
+            # A rollout's first input is what the Guardian starts from, not the true height: fed
+            # the true height there, the planner never learns to correct a wrong start (a drop).
+            first_h = prev_h if cfg.true_first_height else INITIAL_HEIGHT_M
+            h_in = np.where(t == 0, first_h, prev_h) + height_rng.normal(0.0, cfg.height_input_noise_m, size=n)
             ids = np.flatnonzero(running)
             buf.write(
                 ids,
