@@ -38,7 +38,6 @@ TASKS: dict[str, TaskSpec] = {
         TransitionTask,
         TransitionTaskCfg,
         shipped={
-            "transition": "the three runs of docs/training.md ('The shipped policy'), then gyf ship --controller transition",
             # The ablation's "GYF w/o transition": the same task on starts without ball strikes.
             "transition_noball": (
                 "the three training runs of the transition recipe on --task.scenario train_noball (docs/training.md, "
@@ -50,7 +49,17 @@ TASKS: dict[str, TaskSpec] = {
     # where the code's does, gamma 0.99 and an initial action std of 1 rad (facts sheet 7);
     # 2035 iterations are 200 M samples at 4096 envs x 24 steps (the official run: 3.7e8).
     "transition_code": TaskSpec(
-        CodeTransitionTask, CodeTransitionTaskCfg, init_std=1.0, gamma=0.99, max_iterations=2035
+        CodeTransitionTask,
+        CodeTransitionTaskCfg,
+        shipped={
+            "transition": (
+                "gyf train transition_code (2035 iterations), then 120 iterations on --task.scenario train_code_drops "
+                "(docs/training.md, 'The shipped policy'), then gyf ship --controller transition"
+            )
+        },
+        init_std=1.0,
+        gamma=0.99,
+        max_iterations=2035,
     ),
     # Balancing on two feet does not survive the transition task's exploration noise (0.2 = 0.52 rad
     # at the thighs): with it every standing start fell within a second.
