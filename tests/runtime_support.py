@@ -21,7 +21,8 @@ def exported():
     """(deployment folder, recording, checks) of the shipped gyf guardian, made once."""
     from gyf.runtime.guardian_export import export_guardian, record_guardian
 
-    rec = record_guardian("gyf", "drop", RECORD_ENVS, RECORD_STEPS, seed=0)
+    # Seed 2's four drops take the planner through all three skills and all three commands.
+    rec = record_guardian("gyf", "drop", RECORD_ENVS, RECORD_STEPS, seed=2)
     out = Path(tempfile.mkdtemp(prefix="gyf-runtime-test-"))
     _, checks = export_guardian(out, "gyf", recording=rec)
     return out, rec, checks

@@ -12,7 +12,7 @@ from gyf.tasks.fall_env import EnvCfg
 
 # name -> (training scenario recorded in the policy, a scenario to smoke-test it on)
 SHIPPED = {
-    "transition": ("train", "drop"),
+    "transition": ("train_code_drops", "drop"),
     "recovery": ("train_recovery", "reversed"),
     "standing": ("train_standing", "standup"),
 }
