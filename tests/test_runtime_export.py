@@ -55,7 +55,8 @@ def test_manifest_carries_the_constants_the_runtime_needs():
     )
     assert m.obs.part("gravity") == ob.GRAVITY and m.obs.foot_contact_threshold_n == 1.0
     np.testing.assert_array_equal(m.nominal_q_rad["standing"], STANDING.q)
-    assert [c.action_space for c in m.controllers] == ["half_range", "offset", "half_range"]  # working, transition, recovery
+    # working, transition (the official recipe's space), recovery
+    assert [c.action_space for c in m.controllers] == ["half_range", "offset", "half_range"]
 
 
 def test_numpy_rules_equal_the_planner_rules():
