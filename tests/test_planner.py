@@ -36,7 +36,7 @@ from gyf.tasks.modes import REGULAR, Mode
 from gyf.tasks.observations import ANG_VEL, FOOT_CONTACT, GRAVITY, OBS_DIM, OBS_HISTORY_DIM
 from gyf.tasks.scenarios import get_scenario
 from gyf.training.planner_data import PlannerDataCfg, collect, com_height_m, load_dataset, save_dataset
-from gyf.training.planner_train import PlannerTrainCfg, fit, loss_terms, outputs, split_rollouts
+from gyf.training.planner_train import PlannerTrainCfg, false_alarm_fraction, fit, loss_terms, outputs, split_rollouts
 from gyf_cli import run_gyf
 
 # Low-level controllers that need no trained file besides the shipped transition policy; the
@@ -304,7 +304,36 @@ def test_held_out_split_is_by_whole_rollouts():
 TINY_FLAGS = [
     "--collect.rollouts", "4", "--collect.env.sim.num-envs", "4", "--collect.env.sim.nthread", "1", "--collect.working", "hold-regular",
     "--collect.recovery", "hold-reversed", "--collect.working-s", "0.2", "--collect.horizon-s", "0.6", "--epochs", "2",
+    "--false-alarm-rollouts", "4",
 ]  # fmt: skip
+
+
+def _constant_planner(skill: Skill):
+    """A planner stand-in that always picks ``skill`` and estimates the standing height."""
+
+    def predict(x):
+        logits = np.zeros((len(x), 3))
+        logits[:, skill] = 1.0
+        return logits, np.full(len(x), 0.45)
+
+    return predict
+
+
+def test_false_alarms_count_the_starts_that_leave_the_working_policy_before_the_ball():
+    cfg = replace(TINY, recovery="hold-reversed")
+    assert false_alarm_fraction(_constant_planner(Skill.WORKING), cfg, 4) == 0.0
+    assert false_alarm_fraction(_constant_planner(Skill.TRANSITION), cfg, 4) == 1.0
+
+    calls = []
+
+    def late(x):  # the working policy for 10 steps (plus the two fresh passes), then transition in robot 0 only
+        calls.append(len(x))
+        logits, h = _constant_planner(Skill.WORKING)(x)
+        if len(calls) > 12:
+            logits[0] = [0.0, 1.0, 0.0]
+        return logits, h
+
+    assert false_alarm_fraction(late, cfg, 4) == 0.25
 
 
 def test_train_planner_end_to_end_and_ship(tmp_path, monkeypatch, capsys):
@@ -314,12 +343,15 @@ def test_train_planner_end_to_end_and_ship(tmp_path, monkeypatch, capsys):
     log = tmp_path / "log"
     assert main(["train", "planner", *TINY_FLAGS, "--log-dir", str(log), "--ship"]) == 0
     out = capsys.readouterr().out
-    assert "held-out rollouts 1" in out and "accuracy" in out
+    assert "held-out rollouts 1" in out and "accuracy" in out and "false alarms" in out
     metrics = json.loads((log / "metrics.json").read_text())
     held = metrics["held_out"]
     assert 0.0 <= held["accuracy"] <= 1.0 and np.sum(held["confusion"]) == held["steps"] > 0
     assert 0.0 < held["height_mae_m"] < 0.2
-    assert "| target \\ chosen |" in (log / "report.md").read_text()
+    assert (
+        "| target \\ chosen |" in (log / "report.md").read_text() and "false alarms" in (log / "report.md").read_text()
+    )
+    assert metrics["false_alarm_rollouts"] == 4 and metrics["false_alarm_fraction"] in (0.0, 0.25, 0.5, 0.75, 1.0)
     net, info = load_planner(shipped)
     assert info["command"].startswith("gyf train planner --collect.rollouts 4")
     assert (
@@ -333,11 +365,23 @@ def test_train_planner_end_to_end_and_ship(tmp_path, monkeypatch, capsys):
     # Training again from the saved data collects nothing and reads the same rollouts.
     assert (
         main(
-            ["train", "planner", "--data", str(log / "data.npz"), "--epochs", "1", "--log-dir", str(tmp_path / "again")]
+            [
+                "train",
+                "planner",
+                "--data",
+                str(log / "data.npz"),
+                "--epochs",
+                "1",
+                "--false-alarm-rollouts",
+                "0",
+                "--log-dir",
+                str(tmp_path / "again"),
+            ]  # fmt: skip
         )
         == 0
     )
-    assert json.loads((tmp_path / "again" / "metrics.json").read_text())["held_out"]["steps"] == held["steps"]
+    again = json.loads((tmp_path / "again" / "metrics.json").read_text())
+    assert again["held_out"]["steps"] == held["steps"] and "false_alarm_fraction" not in again
 
 
 @pytest.mark.parametrize(
@@ -348,6 +392,7 @@ def test_train_planner_end_to_end_and_ship(tmp_path, monkeypatch, capsys):
         (["--collect.working", "hold", "--collect.working-checkpoint", "x.pt"], "takes no --checkpoint"),
         (["--collect.rollouts", "0"], "must be positive"),
         (["--epochs", "0"], "--epochs must be positive"),
+        (["--false-alarm-rollouts", "-1"], "--false-alarm-rollouts must be 0 (off) or positive"),
     ],
 )
 def test_train_planner_bad_input_is_one_line(args, needle, tmp_path):

@@ -102,6 +102,11 @@ def run_train_planner(cfg, command: str) -> None:
         f"accuracy {100 * held['accuracy']:.2f} %, CoM height error {1000 * held['height_mae_m']:.1f} mm; "
         f"confusion (rows target, columns chosen; working, transition, recovery) {held['confusion']}"
     )
+    if "false_alarm_fraction" in report.metrics:
+        print(
+            f"false alarms: the Guardian left the working policy before the ball in "
+            f"{100 * report.metrics['false_alarm_fraction']:.1f} % of {cfg.false_alarm_rollouts} ball starts"
+        )
     print(f"wrote {report.planner_file} and metrics.json, report.md in {cfg.log_dir}")
     if report.shipped_file is not None:
         print(f"shipped {report.shipped_file}")

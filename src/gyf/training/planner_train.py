@@ -5,7 +5,10 @@ rollouts, so held-out steps are never neighbours of training steps), fits
 cross-entropy on the skill plus MSE on the normalized CoM height with Adam, and scores
 the held-out rollouts: accuracy, the 3x3 confusion matrix and the mean absolute height
 error. The scores are teacher-forced (the previous-step inputs come from the labels);
-closed-loop behaviour is what ``gyf eval --controller gyf`` measures.
+closed-loop behaviour is what ``gyf eval --controller gyf`` measures. One closed-loop check
+runs here, because held-out accuracy cannot show it: the false alarms, the share of ``ball``
+starts (standing still on the hind feet) in which the Guardian with the new planner leaves the
+working policy before the ball is launched.
 
 Writes to ``log_dir``: ``data.npz`` (when collected), ``planner.pt`` (weights, configs,
 command, scores; the shipped file has the same format), ``metrics.json`` and ``report.md``.
@@ -24,10 +27,15 @@ import torch
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from torch.nn import functional as F
 
+from gyf.controllers.guardian import Guardian, PlannerFn
 from gyf.controllers.planner import PlannerNet, planner_input, planner_record
 from gyf.controllers.planner_rules import NUM_SKILLS, Skill
+from gyf.controllers.registry import make_controller
 from gyf.errors import UserError
 from gyf.policy_store import shipped_policy_path
+from gyf.sim.batch_sim import SimCfg
+from gyf.tasks.fall_env import EnvCfg, FallEnv
+from gyf.tasks.scenarios import get_scenario
 from gyf.training.config import cfg_to_dict
 from gyf.training.planner_data import PlannerDataCfg, PlannerDataset, collect, load_dataset, save_dataset
 
@@ -52,6 +60,8 @@ class PlannerTrainCfg:
     seed: int = 0
     torch_threads: int = 2
     log_dir: Path = Path("runs/train/planner")
+    false_alarm_rollouts: int = 200
+    """``ball`` starts for the false-alarm check (seed 0; 0: skip it)."""
     ship: bool = False
     """Also copy the trained planner to the package (gyf/policies/planner.pt)."""
 
@@ -169,7 +179,31 @@ def fit(net: PlannerNet, cfg: PlannerTrainCfg, train, val, show_progress: bool =
     return history
 
 
+def false_alarm_fraction(planner: PlannerFn, collect_cfg: PlannerDataCfg, rollouts: int, seed: int = 0) -> float:
+    """Share of ``rollouts`` seeded ``ball`` starts in which a Guardian with ``planner`` and the collection's
+    controllers chooses anything but the working policy before the ball is launched (the robot stands still
+    until then, so every such choice is a false alarm)."""
+    n = rollouts
+    env = FallEnv(get_scenario("ball", collect_cfg.model_file), EnvCfg(SimCfg(num_envs=n, nthread=2)), seed)
+    guardian = Guardian(
+        n,
+        planner,
+        working=make_controller(collect_cfg.working, n, collect_cfg.working_checkpoint),
+        transition=make_controller(collect_cfg.transition, n, collect_cfg.transition_checkpoint),
+        recovery=make_controller(collect_cfg.recovery, n, collect_cfg.recovery_checkpoint),
+    )
+    obs = env.reset()
+    guardian.reset(np.arange(n))
+    alarmed = np.zeros(n, dtype=bool)
+    for _ in range(env.disturbance_step):
+        obs = env.step(guardian.act(obs)).obs_history
+        alarmed |= guardian.last_choice != Skill.WORKING
+    return float(alarmed.mean())
+
+
 def train_planner(cfg: PlannerTrainCfg, command: str, show_progress: bool = True) -> PlannerReport:
+    if cfg.false_alarm_rollouts < 0:
+        raise UserError(f"--false-alarm-rollouts must be 0 (off) or positive, got {cfg.false_alarm_rollouts}")
     for name in ("epochs", "batch_size", "torch_threads"):
         if getattr(cfg, name) <= 0:
             raise UserError(f"--{name.replace('_', '-')} must be positive, got {getattr(cfg, name)}")
@@ -200,6 +234,9 @@ def train_planner(cfg: PlannerTrainCfg, command: str, show_progress: bool = True
         "data_s": round(collect_s, 1),
         "fit_s": round(time.perf_counter() - t0 - collect_s, 1),
     }
+    if cfg.false_alarm_rollouts:
+        metrics["false_alarm_fraction"] = false_alarm_fraction(net.predict, cfg.collect, cfg.false_alarm_rollouts)
+        metrics["false_alarm_rollouts"] = cfg.false_alarm_rollouts
     record = planner_record(
         net,
         train_cfg=cfg_to_dict(cfg),
@@ -233,6 +270,13 @@ def report_markdown(metrics: dict, command: str) -> str:
         "",
         f"* accuracy: **{100 * held['accuracy']:.2f} %** (training rollouts: {100 * metrics['train']['accuracy']:.2f} %)",
         f"* CoM height error (mean absolute): **{1000 * held['height_mae_m']:.1f} mm**",
+    ]
+    if "false_alarm_fraction" in metrics:
+        lines.append(
+            f"* false alarms (closed loop): the Guardian leaves the working policy before the ball in "
+            f"**{100 * metrics['false_alarm_fraction']:.1f} %** of {metrics['false_alarm_rollouts']} `ball` starts (seed 0)"
+        )
+    lines += [
         "",
         "| target \\ chosen | " + " | ".join(names) + " | recall |",
         "|---|" + "---|" * (len(names) + 1),
