@@ -16,6 +16,7 @@ command, scores; the shipped file has the same format), ``metrics.json`` and ``r
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import time
@@ -33,8 +34,7 @@ from gyf.controllers.planner_rules import NUM_SKILLS, Skill
 from gyf.controllers.registry import make_controller
 from gyf.errors import UserError
 from gyf.policy_store import shipped_policy_path
-from gyf.sim.batch_sim import SimCfg
-from gyf.tasks.fall_env import EnvCfg, FallEnv
+from gyf.tasks.fall_env import FallEnv
 from gyf.tasks.scenarios import get_scenario
 from gyf.training.config import cfg_to_dict
 from gyf.training.planner_data import PlannerDataCfg, PlannerDataset, collect, load_dataset, save_dataset
@@ -184,7 +184,8 @@ def false_alarm_fraction(planner: PlannerFn, collect_cfg: PlannerDataCfg, rollou
     controllers chooses anything but the working policy before the ball is launched (the robot stands still
     until then, so every such choice is a false alarm)."""
     n = rollouts
-    env = FallEnv(get_scenario("ball", collect_cfg.model_file), EnvCfg(SimCfg(num_envs=n, nthread=2)), seed)
+    env_cfg = dataclasses.replace(collect_cfg.env, sim=dataclasses.replace(collect_cfg.env.sim, num_envs=n))
+    env = FallEnv(get_scenario("ball", collect_cfg.model_file), env_cfg, seed)
     guardian = Guardian(
         n,
         planner,
