@@ -61,7 +61,8 @@ class PlannerTrainCfg:
     torch_threads: int = 2
     log_dir: Path = Path("runs/train/planner")
     false_alarm_rollouts: int = 200
-    """``ball`` starts for the false-alarm check (seed 0; 0: skip it)."""
+    """``ball`` starts for the false-alarm check (seed 0; 0: skip it). It drives the ``--collect.*``
+    controllers, which with ``--data`` need not be those the data were collected with."""
     ship: bool = False
     """Also copy the trained planner to the package (gyf/policies/planner.pt)."""
 
