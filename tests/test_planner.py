@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from gyf.cli import main
+from gyf.controllers.guardian import FRESH_HEIGHT_PASSES
 from gyf.controllers.planner import (
     CMD,
     PLANNER_INPUT_DIM,
@@ -326,10 +327,10 @@ def test_false_alarms_count_the_starts_that_leave_the_working_policy_before_the_
 
     calls = []
 
-    def late(x):  # the working policy for 10 steps (plus the two fresh passes), then transition in robot 0 only
+    def late(x):  # the working policy for 10 steps (after the fresh height passes), then transition in robot 0 only
         calls.append(len(x))
         logits, h = _constant_planner(Skill.WORKING)(x)
-        if len(calls) > 12:
+        if len(calls) > FRESH_HEIGHT_PASSES + 10:
             logits[0] = [0.0, 1.0, 0.0]
         return logits, h
 
@@ -376,7 +377,7 @@ def test_train_planner_end_to_end_and_ship(tmp_path, monkeypatch, capsys):
                 "0",
                 "--log-dir",
                 str(tmp_path / "again"),
-            ]  # fmt: skip
+            ]
         )
         == 0
     )

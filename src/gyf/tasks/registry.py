@@ -53,7 +53,7 @@ TASKS: dict[str, TaskSpec] = {
         CodeTransitionTaskCfg,
         shipped={
             "transition": (
-                "gyf train transition_code (2035 iterations), then 120 iterations on --task.scenario train_code_drops "
+                "gyf train transition_code (2035 iterations), then 240 iterations on --task.scenario train_code_drops "
                 "(docs/training.md, 'The shipped policy'), then gyf ship --controller transition"
             )
         },

@@ -255,15 +255,20 @@ def collect(cfg: PlannerDataCfg, show_progress: bool = True) -> PlannerDataset:
     return _assemble(rollouts, ball, end, cfg, discarded, wall, ball_step)
 
 
-def _collect_pass(cfg: PlannerDataCfg, sc, rollouts: int, seed: int, falling: bool, show_progress: bool):
-    """``rollouts`` labelled rollouts of scenario ``sc``; returns (rollouts, ball (R,), end (R,), dropped)."""
-    n = min(cfg.env.sim.num_envs, rollouts)
-    env = FallEnv(sc, dataclasses.replace(cfg.env, sim=dataclasses.replace(cfg.env.sim, num_envs=n)), seed)
-    controllers = (
+def collection_controllers(cfg: PlannerDataCfg, n: int) -> tuple:
+    """The (working, transition, recovery) controllers the collection drives, for ``n`` environments."""
+    return (
         make_controller(cfg.working, n, cfg.working_checkpoint),
         make_controller(cfg.transition, n, cfg.transition_checkpoint),
         make_controller(cfg.recovery, n, cfg.recovery_checkpoint),
     )
+
+
+def _collect_pass(cfg: PlannerDataCfg, sc, rollouts: int, seed: int, falling: bool, show_progress: bool):
+    """``rollouts`` labelled rollouts of scenario ``sc``; returns (rollouts, ball (R,), end (R,), dropped)."""
+    n = min(cfg.env.sim.num_envs, rollouts)
+    env = FallEnv(sc, dataclasses.replace(cfg.env, sim=dataclasses.replace(cfg.env.sim, num_envs=n)), seed)
+    controllers = collection_controllers(cfg, n)
     height_rng = np.random.default_rng([seed, 1])  # apart from the env's stream
     lag_rng = np.random.default_rng([seed, 2])
     max_steps = env.horizon_steps

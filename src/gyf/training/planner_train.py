@@ -31,13 +31,19 @@ from torch.nn import functional as F
 from gyf.controllers.guardian import Guardian, PlannerFn
 from gyf.controllers.planner import PlannerNet, planner_input, planner_record
 from gyf.controllers.planner_rules import NUM_SKILLS, Skill
-from gyf.controllers.registry import make_controller
 from gyf.errors import UserError
 from gyf.policy_store import shipped_policy_path
 from gyf.tasks.fall_env import FallEnv
 from gyf.tasks.scenarios import get_scenario
 from gyf.training.config import cfg_to_dict
-from gyf.training.planner_data import PlannerDataCfg, PlannerDataset, collect, load_dataset, save_dataset
+from gyf.training.planner_data import (
+    PlannerDataCfg,
+    PlannerDataset,
+    collect,
+    collection_controllers,
+    load_dataset,
+    save_dataset,
+)
 
 PLANNER_FILE = "planner.pt"
 
@@ -187,13 +193,8 @@ def false_alarm_fraction(planner: PlannerFn, collect_cfg: PlannerDataCfg, rollou
     n = rollouts
     env_cfg = dataclasses.replace(collect_cfg.env, sim=dataclasses.replace(collect_cfg.env.sim, num_envs=n))
     env = FallEnv(get_scenario("ball", collect_cfg.model_file), env_cfg, seed)
-    guardian = Guardian(
-        n,
-        planner,
-        working=make_controller(collect_cfg.working, n, collect_cfg.working_checkpoint),
-        transition=make_controller(collect_cfg.transition, n, collect_cfg.transition_checkpoint),
-        recovery=make_controller(collect_cfg.recovery, n, collect_cfg.recovery_checkpoint),
-    )
+    working, transition, recovery = collection_controllers(collect_cfg, n)
+    guardian = Guardian(n, planner, working=working, transition=transition, recovery=recovery)
     obs = env.reset()
     guardian.reset(np.arange(n))
     alarmed = np.zeros(n, dtype=bool)
