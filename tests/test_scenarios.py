@@ -298,3 +298,13 @@ def test_a_drop_onto_a_slope_starts_0_1_m_above_the_tilted_floor():
         # MuJoCo's own collision detection: clear of the slope, and touching it 0.11 m further along -n.
         assert contacts_with_ground(kin, q) == 0
         assert contacts_with_ground(kin, q, dz=-0.11 / n[2]) > 0
+
+
+def test_train_code_drops_noball_is_train_code_drops_unstruck():
+    drops, noball = get_scenario("train_code_drops"), get_scenario("train_code_drops_noball")
+    kin = Kinematics(drops.scene)
+    a = drops.sample(kin, np.random.default_rng(6), 200)
+    b = noball.sample(kin, np.random.default_rng(6), 200)
+    np.testing.assert_array_equal(a.qpos, b.qpos)
+    np.testing.assert_array_equal(a.qvel, b.qvel)
+    assert a.strike.sum() > 40 and not b.strike.any()  # 0.35 of 200 crouched starts struck in one, none in the other

@@ -98,6 +98,7 @@ SCENARIOS: dict[str, Scenario] = {
         _code_training("train_code_plus", code.sample_train_code_plus),
         _code_training("train_code_noball", code.sample_train_code_noball),
         _code_training("train_code_drops", code.sample_train_code_drops),
+        _code_training("train_code_drops_noball", code.sample_train_code_drops_noball),
         Scenario("train_air", st.sample_train_air, _BALL),
         Scenario("train_regular", st.sample_train_regular, _BALL),
         Scenario("train_reversed", st.sample_train_reversed, _BALL),
