@@ -40,10 +40,12 @@ class CodeTransitionRewardScales:
     smooth_action_rate: float = -5.0e-3
     code_joint_limits: float = -10.0
     # Not the code's: ours to A/B against it (the evaluated quantity itself, its mean and its peak;
-    # stillness once in a mode, so that the planner's settled test can fire).
+    # stillness once in a mode, so that the planner's settled test can fire; the classifier's
+    # stable mode itself, whose four feet down the shuffling policies miss).
     safety_ground_contact: float = 0.0
     safety_ground_contact_peak: float = 0.0
     mode_at_rest: float = 0.0
+    stable_mode_bonus: float = 0.0
 
 
 @dataclass(frozen=True)
