@@ -357,7 +357,9 @@ def robustness(cfg: RobustnessCfg, show_progress: bool = True) -> Path:
     files, _ = resolve_policies(cfg.policies)
     world = trained_world(files["transition"])
     planned = plan(cfg)
-    run_cells([c for _, c in planned], rcfg, files, {n: sha256_file(p) for n, p in files.items()}, show_progress)
+    hashes = {n: sha256_file(p) for n, p in files.items()}
+    run_cells([c for _, c in planned], rcfg, files, hashes, show_progress)
+    cell_s = sum(summary(rcfg, c.controller, c.scenario.name, c.condition)["wall_s"] for _, c in planned)
     rows, fail_rows, range_rows = [], [], []
     n_inside = n_lost = 0
     md = [
@@ -369,6 +371,10 @@ def robustness(cfg: RobustnessCfg, show_progress: bool = True) -> Path:
         "unstable rollouts are left out of its means and counted in `robustness.csv`.",
         "",
         *([f"Robot model: {model_name(cfg.model)}, not gyf's.", ""] if cfg.model else []),
+        f"{len(planned)} cells (controller, scenario, condition); their own run times add up to {cell_s / 60:.0f} min.",
+        "",
+        *md_table(["policy", "file", "sha256"], [[n, f"`{shown_path(files[n])}`", f"`{hashes[n][:12]}`"] for n in files]),
+        "",
     ]
     for axis in dict.fromkeys(a for a, _ in planned):
         trained = axis.trained(world)
