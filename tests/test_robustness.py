@@ -126,7 +126,9 @@ def test_the_sweep_writes_its_report_and_resumes(tmp_path):
     assert len(plan(cfg)) == 4 * 1 * 3  # values x scenarios (drop only) x methods
     out = robustness(cfg, show_progress=False)
     text = out.read_text()
-    assert re.search(r"^12 cells \(controller, scenario, condition\); their own run times add up to \d+ min\.$", text, re.M)
+    assert re.search(
+        r"^12 cells \(controller, scenario, condition\); their own run times add up to \d+ min\.$", text, re.M
+    )
     assert re.search(r"^\| transition \| `[^`]*transition\.pt` \| `[0-9a-f]{12}` \|$", text, re.M)
     assert re.search(r"^\| slope under the drop \[°\] \| drop \|( (none|[0-9.]+) \|){3}$", text, re.M)
     # The shipped transition policy trained on a flat floor: the 0° point is the one inside.

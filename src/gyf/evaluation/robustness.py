@@ -373,7 +373,9 @@ def robustness(cfg: RobustnessCfg, show_progress: bool = True) -> Path:
         *([f"Robot model: {model_name(cfg.model)}, not gyf's.", ""] if cfg.model else []),
         f"{len(planned)} cells (controller, scenario, condition); their own run times add up to {cell_s / 60:.0f} min.",
         "",
-        *md_table(["policy", "file", "sha256"], [[n, f"`{shown_path(files[n])}`", f"`{hashes[n][:12]}`"] for n in files]),
+        *md_table(
+            ["policy", "file", "sha256"], [[n, f"`{shown_path(files[n])}`", f"`{hashes[n][:12]}`"] for n in files]
+        ),
         "",
     ]
     for axis in dict.fromkeys(a for a, _ in planned):
