@@ -11,16 +11,17 @@ import numpy as np
 
 from gyf.controllers.handover import HandoverController, needs_stand_in
 from gyf.controllers.registry import make_controller
-from gyf.robot.go1_model import PHYSICS_DT_S
 from gyf.sim.arrays import vec_norm
 from gyf.sim.batch_sim import SimCfg
-from gyf.sim.physics import jerk_magnitude, kinematic_acc
+from gyf.sim.physics import kinematic_acc
 from gyf.tasks.fall_env import EnvCfg, FallEnv
+from gyf.tasks.safety import SafetyPeaks
 from gyf.tasks.scenarios import get_scenario
 
 
 def peak_steps(controller: str, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """Steps from the handover to each rollout's peak jerk and peak acceleration, (n,) each."""
+    """Steps from the handover to each rollout's peak jerk and peak acceleration, (n,) each, as the
+    evaluation's ``SafetyPeaks`` finds them."""
     sc = get_scenario("ball")
     env = FallEnv(sc, EnvCfg(SimCfg(num_envs=n)), seed=seed)
     ctrl = make_controller(controller, n)
@@ -28,20 +29,17 @@ def peak_steps(controller: str, n: int, seed: int) -> tuple[np.ndarray, np.ndarr
         ctrl = HandoverController(ctrl, make_controller("standing", n), lambda: env.active)
     obs = env.reset()
     ctrl.reset(np.arange(n))
-    prev = None
-    peak_j, peak_a = np.zeros(n), np.zeros(n)
+    safety = SafetyPeaks(n)
     at_j, at_a = np.full(n, -1), np.full(n, -1)
     for step in range(env.horizon_steps):
         out = env.step(ctrl.act(obs))
         obs = out.obs_history
-        acc = kinematic_acc(out.record.base_acc_w)  # (n, S, 3)
-        jerk = jerk_magnitude(acc, acc[:, 0] if prev is None else prev, PHYSICS_DT_S).max(axis=1)
-        prev = acc[:, -1].copy()
-        counted = out.active | env.active
+        jerk, acc = safety.peak_jerk.copy(), safety.peak_acc.copy()
+        ground = vec_norm(out.record.ground_contact_w).sum(axis=-1)  # (n, S)
+        safety.update(kinematic_acc(out.record.base_acc_w), ground, out.active | env.active)
         since = step + 1 - env.handover_step
-        for value, peak, at in ((jerk, peak_j, at_j), (vec_norm(acc).max(axis=1), peak_a, at_a)):
-            up = counted & (value > peak)
-            peak[up], at[up] = value[up], since[up]
+        at_j = np.where(safety.peak_jerk > jerk, since, at_j)
+        at_a = np.where(safety.peak_acc > acc, since, at_a)
     return at_j, at_a
 
 

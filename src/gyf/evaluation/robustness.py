@@ -27,7 +27,9 @@ from gyf.evaluation.report.cells import (
     Cell,
     PolicyFiles,
     ReproduceCfg,
+    cells_run_s,
     model_name,
+    policy_table,
     resolve_policies,
     run_cells,
     shown_path,
@@ -359,7 +361,7 @@ def robustness(cfg: RobustnessCfg, show_progress: bool = True) -> Path:
     planned = plan(cfg)
     hashes = {n: sha256_file(p) for n, p in files.items()}
     run_cells([c for _, c in planned], rcfg, files, hashes, show_progress)
-    cell_s = sum(summary(rcfg, c.controller, c.scenario.name, c.condition)["wall_s"] for _, c in planned)
+    cell_s = cells_run_s(rcfg, [c for _, c in planned])
     rows, fail_rows, range_rows = [], [], []
     n_inside = n_lost = 0
     md = [
@@ -373,9 +375,7 @@ def robustness(cfg: RobustnessCfg, show_progress: bool = True) -> Path:
         *([f"Robot model: {model_name(cfg.model)}, not gyf's.", ""] if cfg.model else []),
         f"{len(planned)} cells (controller, scenario, condition); their own run times add up to {cell_s / 60:.0f} min.",
         "",
-        *md_table(
-            ["policy", "file", "sha256"], [[n, f"`{shown_path(files[n])}`", f"`{hashes[n][:12]}`"] for n in files]
-        ),
+        *policy_table(files, hashes),
         "",
     ]
     for axis in dict.fromkeys(a for a, _ in planned):

@@ -153,19 +153,9 @@ def sample_train_code_drops(kin, rng, k):
 
 
 def sample_train_code_drops_noball(kin, rng, k):
-    """``train_code_drops`` for the ablation's controller, which is never struck: the same shares,
+    """``train_code_drops`` for the ablation's controller, which is never struck: the same draws,
     the crouched starts left alone."""
-    return mixture(
-        kin,
-        rng,
-        k,
-        [
-            (CODE_DROPS_FALL_SHARE, lambda m: _code_init_fall(kin, rng, m)),
-            (CODE_DROPS_CROUCH_SHARE, lambda m: _unstruck(_code_crouch(kin, rng, m))),
-            (CODE_DROPS_DROP_SHARE, lambda m: _unstruck(_drop_like(kin, rng, m))),
-            (CODE_DROPS_LEDGE_SHARE, lambda m: _unstruck(sample_standing_pushed(kin, rng, m))),
-        ],
-    )
+    return _unstruck(sample_train_code_drops(kin, rng, k))
 
 
 CODE_BALL_FLIGHT_S = 0.2  # [CODE] the ball starts 0.2 s of flight from the trunk

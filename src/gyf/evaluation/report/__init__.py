@@ -39,15 +39,14 @@ from gyf.evaluation.report.cells import (
     ABLATION_POLICY,
     Cell,
     ReproduceCfg,
+    cells_run_s,
     model_name,
     plan_cells,
+    policy_table,
     resolve_policies,
     run_cells,
-    shown_path,
-    summary,
 )
 from gyf.evaluation.report.curves import ablation, contact_torque
-from gyf.evaluation.report.markdown import md_table
 from gyf.evaluation.report.paper import TABLE_I_EXTRA
 from gyf.evaluation.report.phase_plane import phase_plane
 from gyf.evaluation.report.table_i import table_i
@@ -102,7 +101,7 @@ def write_report(
     t2, short_ii = table_ii(cfg, methods)
     abl, short_abl = ablation(cfg, notes)
     sections = [t1, phase_plane(cfg), contact_torque(cfg, methods), abl, t2]
-    cell_s = sum(summary(cfg, c.controller, c.scenario.name)["wall_s"] for c in cells)
+    cell_s = cells_run_s(cfg, cells)
     short = [f"* {s}" for s in short_i + short_ii + short_abl] + [f"* ablation not run: {n}" for n in notes]
     head = [
         "# Guardians as You Fall: the paper's experiments in simulation",
@@ -115,9 +114,7 @@ def write_report(
         f"* wall-clock of this invocation: {wall_s:.0f} s ({ran} cells run, {len(cells) - ran} read from `cells/`); "
         f"the cells' own run times add up to {cell_s:.0f} s",
         "",
-        *md_table(
-            ["policy", "file", "sha256"], [[n, f"`{shown_path(files[n])}`", f"`{hashes[n][:12]}`"] for n in files]
-        ),
+        *policy_table(files, hashes),
         "",
         _method_notes(cfg),
         "## Where we fall short of the paper",

@@ -21,6 +21,7 @@ from rich.progress import Progress
 from gyf.controllers.handover import needs_stand_in
 from gyf.controllers.registry import policies_used
 from gyf.errors import UserError
+from gyf.evaluation.report.markdown import md_table
 from gyf.evaluation.report.paper import ABLATION_WINDOW_S, BALL3, PHASE_CONTROLLERS, TABLE_I_EXTRA, TABLE_I_SCENARIOS
 from gyf.evaluation.report.stats import (
     align_from,
@@ -286,6 +287,18 @@ def run_cells(
 def summary(cfg: ReproduceCfg, controller: str, scenario: str, condition: tuple[str, float] | None = None) -> dict:
     """A finished cell's summary (a sweep's with its ``condition``)."""
     return json.loads((cell_dir(cfg.out, controller, scenario, condition) / "summary.json").read_text())
+
+
+def cells_run_s(cfg: ReproduceCfg, cells: list[Cell]) -> float:
+    """The finished cells' own run times added up (s)."""
+    return sum(summary(cfg, c.controller, c.scenario.name, c.condition)["wall_s"] for c in cells)
+
+
+def policy_table(files: dict[str, Path], hashes: dict[str, str]) -> list[str]:
+    """The markdown table of the policy files a report used, with the start of each sha256."""
+    return md_table(
+        ["policy", "file", "sha256"], [[n, f"`{shown_path(files[n])}`", f"`{hashes[n][:12]}`"] for n in files]
+    )
 
 
 def reduced(d: Path) -> dict[str, np.ndarray]:
