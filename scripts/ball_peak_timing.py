@@ -9,8 +9,7 @@ import sys
 
 import numpy as np
 
-from gyf.controllers.handover import HandoverController, needs_stand_in
-from gyf.controllers.registry import make_controller
+from gyf.controllers.handover import scenario_driver
 from gyf.sim.arrays import vec_norm
 from gyf.sim.batch_sim import SimCfg
 from gyf.sim.physics import kinematic_acc
@@ -24,9 +23,7 @@ def peak_steps(controller: str, n: int, seed: int) -> tuple[np.ndarray, np.ndarr
     evaluation's ``SafetyPeaks`` finds them."""
     sc = get_scenario("ball")
     env = FallEnv(sc, EnvCfg(SimCfg(num_envs=n)), seed=seed)
-    ctrl = make_controller(controller, n)
-    if needs_stand_in(controller, sc.handover):
-        ctrl = HandoverController(ctrl, make_controller("standing", n), lambda: env.active)
+    ctrl = scenario_driver(controller, n, sc.handover, lambda: env.active)
     obs = env.reset()
     ctrl.reset(np.arange(n))
     safety = SafetyPeaks(n)

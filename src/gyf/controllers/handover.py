@@ -7,12 +7,13 @@ needs no stand-in. Evaluation, ``gyf render`` and the report all decide it here.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
+from pathlib import Path
 
 import numpy as np
 
 from gyf.controllers.base import Controller
-from gyf.controllers.registry import GUARDIANS
+from gyf.controllers.registry import GUARDIANS, make_controller
 from gyf.sim.command import PDCommand, mix_commands
 
 
@@ -43,3 +44,20 @@ class HandoverController:
         if active.all():
             return cmd
         return mix_commands(active, cmd, self.working.act(obs_history))
+
+
+def scenario_driver(
+    controller: str,
+    num_envs: int,
+    handover: str,
+    handed_over: Callable[[], np.ndarray],
+    working: str = "standing",
+    checkpoint: Path | None = None,
+    policies: Mapping[str, Path] | None = None,
+) -> Controller:
+    """Controller ``controller`` as a scenario with ``handover`` runs it: behind the ``working`` stand-in
+    until ``handed_over()`` where ``needs_stand_in``, else alone (``make_controller`` for the rest)."""
+    ctrl = make_controller(controller, num_envs, checkpoint, policies)
+    if not needs_stand_in(controller, handover):
+        return ctrl
+    return HandoverController(ctrl, make_controller(working, num_envs, policies=policies), handed_over)

@@ -28,8 +28,7 @@ import numpy as np
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from gyf.controllers.base import FallAware
-from gyf.controllers.handover import HandoverController, needs_stand_in
-from gyf.controllers.registry import make_controller
+from gyf.controllers.handover import needs_stand_in, scenario_driver
 from gyf.robot.go1_model import PHYSICS_DT_S, SENSED_BODIES
 from gyf.sim.arrays import vec_norm
 from gyf.sim.batch_sim import CONTROL_DT_S, SUBSTEPS
@@ -108,13 +107,7 @@ def run_rollouts(
     batch = min(env_cfg.sim.num_envs, rollouts)
     cfg = dataclasses.replace(env_cfg, sim=dataclasses.replace(env_cfg.sim, num_envs=batch))
     env = FallEnv(sc, cfg, seed)
-    ctrl = make_controller(controller, batch, checkpoint, policies)
-    stand_in = needs_stand_in(controller, sc.handover)
-    driver = (
-        HandoverController(ctrl, make_controller(working, batch, policies=policies), lambda: env.active)
-        if stand_in
-        else ctrl
-    )
+    driver = scenario_driver(controller, batch, sc.handover, lambda: env.active, working, checkpoint, policies)
     steps = env.horizon_steps
     standup_steps = int(round(STANDUP_WITHIN_S / CONTROL_DT_S))
     stood_up = np.zeros(rollouts, dtype=bool)
@@ -152,9 +145,9 @@ def run_rollouts(
                     standing_at_disturbance[sl] = (env.modes() == Mode.STANDING)[:k]
                 cmd = driver.act(obs)
                 # The paper reports peaks "when falling": a controller that knows when the fall is
-                # over (a guardian choosing recovery) ends the peaks there.
-                if isinstance(ctrl, FallAware):
-                    falling = ~ctrl.fall_over()
+                # over (a guardian choosing recovery, which drives unwrapped: no stand-in) ends the peaks there.
+                if isinstance(driver, FallAware):
+                    falling = ~driver.fall_over()
                 out = env.step(cmd)
                 r = out.record
                 body_contact = vec_norm(r.ground_contact_w)  # (n, S, B)
@@ -185,7 +178,7 @@ def run_rollouts(
     summary = _summarize(controller, scenario, rollouts, seed, peaks, final_mode, unstable_all, wall)
     summary["paper_protocol"] = _mean_std(paper_peaks, ~unstable_all)
     summary["peak_contact_body_fraction"] = peak_body_fractions(peak_body[~unstable_all])
-    if stand_in:
+    if needs_stand_in(controller, sc.handover):
         summary["working_policy"] = working
     if sc.disturbance != "none":
         ok = ~unstable_all

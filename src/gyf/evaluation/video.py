@@ -9,8 +9,7 @@ import imageio.v2 as imageio
 import mujoco
 import numpy as np
 
-from gyf.controllers.handover import HandoverController, needs_stand_in
-from gyf.controllers.registry import make_controller
+from gyf.controllers.handover import scenario_driver
 from gyf.sim.batch_sim import CONTROL_DT_S
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.scenarios import Scenario, get_scenario
@@ -34,9 +33,7 @@ def render_rollout(
     """
     cfg = dataclasses.replace(env_cfg, sim=dataclasses.replace(env_cfg.sim, num_envs=1, nthread=1))
     env = FallEnv(scenario if isinstance(scenario, Scenario) else get_scenario(scenario), cfg, seed)
-    ctrl = make_controller(controller, 1, checkpoint)
-    if needs_stand_in(controller, env.scenario.handover):
-        ctrl = HandoverController(ctrl, make_controller(working, 1), lambda: env.active)
+    ctrl = scenario_driver(controller, 1, env.scenario.handover, lambda: env.active, working, checkpoint)
     obs = env.reset()
     model = env.sim.batch.get_model(0)
     data = mujoco.MjData(model)
