@@ -151,6 +151,9 @@ def test_straight_standing_starts_stand_in_the_straight_stance_on_the_hind_feet(
     standing = projected_gravity(mix.qpos[:, 3:7])[:, 0] < -0.9  # 2/5 already up
     assert 0.3 < standing.mean() < 0.55
     assert np.abs(mix.qpos[standing][:, 7:][:, [8, 11]] + 1.0).max() < 0.2
+    balance = get_scenario("train_standing_balance").sample(kin, np.random.default_rng(9), 50)
+    assert (projected_gravity(balance.qpos[:, 3:7])[:, 0] < -0.99).all()  # tilt <= 0.1 rad: cos 0.1 = 0.995
+    assert np.abs(balance.qpos[:, 7:][:, [8, 11]] + 1.0).max() <= 0.1 + 1e-12
 
 
 def test_train_plus_adds_standing_falls_to_the_paper_mix():

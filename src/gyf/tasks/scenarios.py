@@ -110,6 +110,7 @@ SCENARIOS: dict[str, Scenario] = {
         Scenario("standup", st.sample_standup, SceneCfg(), horizon_s=STANDUP_HORIZON_S),
         Scenario("train_standing", st.sample_train_standing, SceneCfg()),
         Scenario("train_standing_straight", st.sample_train_standing_straight, SceneCfg()),
+        Scenario("train_standing_balance", st.sample_train_standing_balance, SceneCfg()),
         Scenario(
             "planner",
             st.sample_planner,

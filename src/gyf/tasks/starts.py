@@ -329,6 +329,12 @@ def sample_train_standing_straight(kin, rng, k):
     return sample_train_standing(kin, rng, k, STANDING_STRAIGHT)
 
 
+def sample_train_standing_balance(kin, rng, k):
+    """Only ``train_standing_straight``'s standing starts: the balance on the hind feet without the rise,
+    so that every episode's reward hangs on holding the stance (a first stage before the mix)."""
+    return sample_near_standing(kin, rng, k, STANDING_STRAIGHT)
+
+
 def sample_reversed(kin, rng, k):
     """Near the reversed mode (tilt <= 0.3 rad, joints +-0.2 rad), at rest: where recovery starts."""
     return _near_mode(kin, rng, k, REVERSED, ball=False)
