@@ -1,5 +1,6 @@
 """LowCmd/LowState packets, the UDP link, and the simulated Go1 behind it: bad packets never become commands."""
 
+import dataclasses
 import socket
 import struct
 import threading
@@ -25,6 +26,11 @@ from gyf.runtime.runlog import FAULT_CODE, read_log
 from gyf.runtime.runtime import RuntimeCfg, run
 from model_file_support import bare_robot, scale_masses, write
 from runtime_support import exported, standing_state
+
+# The link tests run two processes (or a sender thread) in real time. A loaded 2-core CI machine can
+# stall either for a few tens of ms, and these tests are not about that: they tolerate 100 ms of stale
+# state. The stale fault itself is tested at the default 40 ms (the silent-robot test below).
+LINK_CFG = RuntimeCfg(inference_deadline_s=0.5, stale_periods=5.0)
 
 
 @pytest.fixture(scope="module")
@@ -117,12 +123,7 @@ def test_bad_packets_on_the_link_never_become_commands_and_are_logged(m, tmp_pat
         with StateSender(m, robot.port) as sender:
             sent = []
             robot.send = lambda cmd: sent.append(cmd)
-            r = run(
-                robot,
-                m,
-                RuntimeCfg(duration_s=0.4, inference_deadline_s=0.5, stale_periods=5.0),
-                tmp_path / "run.gyflog",
-            )
+            r = run(robot, m, dataclasses.replace(LINK_CFG, duration_s=0.4), tmp_path / "run.gyflog")
     finally:
         robot.close()
     assert r.ok, r.message
@@ -137,10 +138,7 @@ def test_bad_packets_on_the_link_never_become_commands_and_are_logged(m, tmp_pat
 def test_the_simulated_robot_runs_a_rollout_in_real_time(tmp_path):
     root = exported()[0]
     t0 = time.monotonic()
-    # A loaded 2-core CI machine can stall either process for a few tens of ms; this test is about the rollout running
-    # through the link in real time, so it tolerates 100 ms of stale state (the stale fault has its own test below).
-    cfg = RuntimeCfg(inference_deadline_s=0.5, stale_periods=5.0)
-    r = deploy_sim(root, "drop", 1, 0, tmp_path / "run.gyflog", tmp_path, cfg, randomize=False)
+    r = deploy_sim(root, "drop", 1, 0, tmp_path / "run.gyflog", tmp_path, LINK_CFG, randomize=False)
     wall = time.monotonic() - t0
     assert r.result.fault == "none" and r.sim_returncode == 0, r.result.message
     steps = read_log(tmp_path / "run.gyflog").steps
@@ -149,14 +147,13 @@ def test_the_simulated_robot_runs_a_rollout_in_real_time(tmp_path):
     assert r.summary["rollouts"] == 1 and r.summary["unstable"] == 0
     assert 100.0 < r.summary["peak_contact_force_n"]["mean"] < 5000.0
     assert 1 in set(steps["choice"])  # the guardian handed the drop to the transition controller
-    assert (steps["state_age_s"] < 0.02).mean() > 0.9  # fresh 200 Hz state nearly every step
+    assert (steps["state_age_s"] < 0.02).mean() > 0.95  # fresh 200 Hz state nearly every step
     assert (tmp_path / "rollouts.csv").is_file() and (tmp_path / "summary.json").is_file()
 
 
 def test_the_simulated_robot_runs_the_robot_of_a_model_file(tmp_path):
     path = write(tmp_path, scale_masses(bare_robot(), 1.1))
-    cfg = RuntimeCfg(inference_deadline_s=0.5, stale_periods=5.0)  # see the real-time test: CI stalls are not the point
-    r = deploy_sim(exported()[0], "drop", 1, 0, None, tmp_path, cfg, model_file=path)
+    r = deploy_sim(exported()[0], "drop", 1, 0, None, tmp_path, LINK_CFG, model_file=path)
     assert r.result.fault == "none" and r.sim_returncode == 0, r.result.message
     assert r.summary["model"] == str(path) and r.summary["rollouts"] == 1 and r.summary["unstable"] == 0
 
