@@ -7,6 +7,7 @@ from gyf.tasks.modes import REGULAR, REVERSED, STANDING, Mode
 from gyf.tasks.rewards import (
     RewardContext,
     balance_angular_velocity,
+    balance_capture_point,
     balance_front_feet_contact,
     balance_hind_feet_air,
     code_standing_height,
@@ -53,7 +54,9 @@ def ctx(**kw):
         ang_vel_b=np.zeros((n, 3)),
         foot_contact=np.ones((n, 4), dtype=bool),
         physics_dt_s=DT,
-        foot_height_m=np.full((n, 4), 0.02),
+        foot_pos_w=np.tile([0.0, 0.0, 0.02], (n, 4, 1)),
+        com_w=np.tile([0.0, 0.0, 0.3], (n, 1)),
+        com_vel_w=np.zeros((n, 3)),
         step_acc_z=np.zeros((n, B)),
         prev_step_acc_z=np.zeros((n, B)),
         ground_contact_w=np.zeros((n, S, B, 3)),
@@ -214,3 +217,19 @@ def test_ground_contact_terms_read_the_evaluated_quantity_mean_and_peak():
     c = ctx(ground_contact_w=ground)
     assert safety_ground_contact(c)[0] == pytest.approx(100.0)
     assert safety_ground_contact_peak(c)[0] == pytest.approx(150.0)
+
+
+def test_the_capture_point_term_reads_the_cm_offset_and_velocity_from_the_hind_feet():
+    # Hind feet (RR, RL) at x = 0.1, y = +-0.08, z = 0.02; front feet far ahead (ignored).
+    feet = np.array([[[0.5, 0.1, 0.02], [0.5, -0.1, 0.02], [0.1, 0.08, 0.02], [0.1, -0.08, 0.02]]])
+    over = ctx(foot_pos_w=feet, com_w=np.array([[0.1, 0.0, 0.52]]))
+    assert balance_capture_point(over)[0] == pytest.approx(1.0)
+    ahead = ctx(foot_pos_w=feet, com_w=np.array([[0.15, 0.0, 0.52]]))  # 5 cm ahead, at rest
+    assert balance_capture_point(ahead)[0] == pytest.approx(np.exp(-1.0))
+    # Over the feet but moving: a 0.5 m pendulum has omega_0 = sqrt(9.81 / 0.5) = 4.429 /s, so
+    # 0.2215 m/s puts the capture point 5 cm out; moving back towards the feet from 5 cm cancels it.
+    v = 0.05 * np.sqrt(9.81 / 0.5)
+    moving = ctx(foot_pos_w=feet, com_w=np.array([[0.1, 0.0, 0.52]]), com_vel_w=np.array([[0.0, v, 0.0]]))
+    assert balance_capture_point(moving)[0] == pytest.approx(np.exp(-1.0))
+    coming = ctx(foot_pos_w=feet, com_w=np.array([[0.15, 0.0, 0.52]]), com_vel_w=np.array([[-v, 0.0, 0.0]]))
+    assert balance_capture_point(coming)[0] == pytest.approx(1.0)

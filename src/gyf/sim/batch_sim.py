@@ -150,8 +150,9 @@ class SimBase:
 
     Arrays are in the namespace, dtype and device of ``ref`` (numpy float64 on the CPU backend, torch
     float32 on an MJX backend's device when ``SimCfg.resident``); ids may be numpy or of that namespace.
-    A backend sets, before calling ``_start``: ``qpos`` (n, nq), ``qvel`` (n, nv), ``xpos`` (n, nbody, 3)
-    (body positions at the last substep's kinematics), ``warmstart`` (n, nv), ``ctrl`` (n, 12), the
+    A backend sets, before calling ``_start``: ``qpos`` (n, nq), ``qvel`` (n, nv), ``xpos`` and
+    ``subtree_com`` (n, nbody, 3) (body positions and each subtree's centre of mass at the last
+    substep's kinematics), ``warmstart`` (n, nv), ``ctrl`` (n, 12), the
     per-simulation model parameters ``geom_friction`` (n, ngeom, 3), ``geom_solref`` (n, ngeom, 2),
     ``body_mass`` (n, nbody), ``body_ipos`` (n, nbody, 3), ``_gain`` / ``_bias`` (n, 12, 10), and
     implements ``_reset_rows``, ``_forward`` and ``_substeps``.
@@ -160,6 +161,7 @@ class SimBase:
     qpos: np.ndarray
     qvel: np.ndarray
     xpos: np.ndarray
+    subtree_com: np.ndarray
     warmstart: np.ndarray
     ctrl: np.ndarray
     geom_friction: np.ndarray
@@ -239,7 +241,7 @@ class SimBase:
         self.ctrl[ids] = 0.0
 
     def _forward(self, ids: np.ndarray) -> None:
-        """Recompute the derived quantities (``xpos``) of simulations ``ids`` from their state."""
+        """Recompute the derived quantities (``xpos``, ``subtree_com``) of simulations ``ids`` from their state."""
         raise NotImplementedError
 
     def _substeps(self, ctrl: np.ndarray) -> Substeps:
@@ -344,6 +346,7 @@ class BatchSim(SimBase):
         self.qpos = self.batch.bind("qpos")  # (n, nq) live state view
         self.qvel = self.batch.bind("qvel")  # (n, nv)
         self.xpos = self.batch.bind("xpos")  # (n, nbody, 3)
+        self.subtree_com = self.batch.bind("subtree_com")  # (n, nbody, 3)
         self.warmstart = self.batch.bind("qacc_warmstart")
         self.ctrl = self.batch.bind("ctrl")
         self._gain = self.batch.expand("actuator_gainprm")  # (n, 12, 10)

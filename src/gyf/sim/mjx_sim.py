@@ -72,6 +72,7 @@ class _OwnStateSim(SimBase):
         self.qpos = rows(m.qpos0)  # (n, nq)
         self.qvel = rows(np.zeros(m.nv))
         self.xpos = rows(np.zeros((m.nbody, 3)))
+        self.subtree_com = rows(np.zeros((m.nbody, 3)))
         self.warmstart = rows(np.zeros(m.nv))
         self.ctrl = rows(np.zeros(m.nu))
         self._gain = rows(m.actuator_gainprm)  # (n, 12, 10)
@@ -178,6 +179,7 @@ class WarpSim(_OwnStateSim):
         self.warmstart[:] = d.qacc_warmstart.numpy()
         self.ctrl[:] = d.ctrl.numpy()
         self.xpos[:] = d.xpos.numpy()
+        self.subtree_com[:] = d.subtree_com.numpy()
 
     def _forward(self, ids: np.ndarray) -> None:
         self._upload()
@@ -217,6 +219,7 @@ class WarpDeviceSim(SimBase):
         super().__init__(cfg, scene, torch.zeros(0, dtype=torch.float32, device=view(e.d.qpos).device), model)
         d, m = e.d, e.m
         self.qpos, self.qvel, self.xpos = view(d.qpos), view(d.qvel), view(d.xpos)
+        self.subtree_com = view(d.subtree_com)
         self.warmstart, self.ctrl = view(d.qacc_warmstart), view(d.ctrl)
         self._gain, self._bias = view(m.actuator_gainprm), view(m.actuator_biasprm)
         self.geom_friction, self.geom_solref = view(m.geom_friction), view(m.geom_solref)
@@ -304,14 +307,14 @@ class JaxSim(_OwnStateSim):
             m = model(params)
             d = d0.replace(qpos=qpos, qvel=qvel, qacc_warmstart=warm)
             d, rec = jax.lax.scan(lambda d, u: substep(m, d, u), d, ctrls)
-            return (d.qpos, d.qvel, d.qacc_warmstart, d.xpos), rec
+            return (d.qpos, d.qvel, d.qacc_warmstart, d.xpos, d.subtree_com), rec
 
         def forward(params, qpos, qvel):
             d = mjx.forward(model(params), d0.replace(qpos=qpos, qvel=qvel))
-            return d.xpos
+            return d.xpos, d.subtree_com
 
         self._rollout = jax.jit(jax.vmap(world))
-        self._xpos = jax.jit(jax.vmap(forward))
+        self._kinematics = jax.jit(jax.vmap(forward))
         self._start()
 
     def _to_jax(self, x: np.ndarray):
@@ -325,16 +328,17 @@ class JaxSim(_OwnStateSim):
         return {k: self._to_jax(v) for k, v in self._params().items()}
 
     def _forward(self, ids: np.ndarray) -> None:
-        self.xpos[:] = self._from_jax(
-            self._xpos(self._device_params(), self._to_jax(self.qpos), self._to_jax(self.qvel))
-        )
+        xpos, com = self._kinematics(self._device_params(), self._to_jax(self.qpos), self._to_jax(self.qvel))
+        self.xpos[:], self.subtree_com[:] = self._from_jax(xpos), self._from_jax(com)
 
     def _substeps(self, ctrl: np.ndarray) -> Substeps:
         put = self._to_jax
         state, rec = self._rollout(
             self._device_params(), put(self.qpos), put(self.qvel), put(self.warmstart), put(ctrl)
         )
-        self.qpos[:], self.qvel[:], self.warmstart[:], self.xpos[:] = (self._from_jax(x) for x in state)
+        self.qpos[:], self.qvel[:], self.warmstart[:], self.xpos[:], self.subtree_com[:] = (
+            self._from_jax(x) for x in state
+        )
         self.ctrl[:] = ctrl[:, -1]
         sensor, contact, torque, ground = (self._from_jax(x) for x in rec)
         return Substeps(

@@ -14,7 +14,7 @@ import numpy as np
 
 from gyf.robot import go1_constants as c
 from gyf.sim.arrays import const, vec_norm, xp_of
-from gyf.sim.physics import jerk_magnitude, kinematic_acc
+from gyf.sim.physics import GRAVITY_W, jerk_magnitude, kinematic_acc
 
 
 @dataclass
@@ -32,7 +32,9 @@ class RewardContext:
     mode (n,): the classifier's stable mode after the step (values of ``Mode``).
     goal_modes: the stable modes that count as the task's success.
     ang_vel_b (n, 3): trunk angular velocity (body frame); foot_contact (n, 4) bool, FR FL RR RL.
-    foot_height_m (n, 4): world z of the foot centres.
+    foot_pos_w (n, 4, 3): world positions of the foot centres.
+    com_w (n, 3), com_vel_w (n, 3): the robot's centre of mass and its velocity over the step
+    (a fresh episode: 0).
     ground_contact_w (n, S, B, 3): contact force between each sensed (non-foot) body and the ground,
     the quantity the evaluation's contact-force metric sums.
     step_acc_z (n, B), prev_step_acc_z (n, B): each sensed body's vertical kinematic acceleration
@@ -60,7 +62,9 @@ class RewardContext:
     ang_vel_b: np.ndarray
     foot_contact: np.ndarray
     physics_dt_s: float
-    foot_height_m: np.ndarray
+    foot_pos_w: np.ndarray
+    com_w: np.ndarray
+    com_vel_w: np.ndarray
     step_acc_z: np.ndarray
     prev_step_acc_z: np.ndarray
     ground_contact_w: np.ndarray
@@ -219,6 +223,29 @@ def balance_hind_feet_air(ctx: RewardContext) -> np.ndarray:
     return 2.0 - xp_of(ctx.height_m).astype(ctx.foot_contact[:, 2:].sum(axis=-1), ctx.height_m.dtype)
 
 
+# On two point feet the CoM must come to rest over them. The instantaneous capture point (Pratt
+# et al. 2006: where a linear inverted pendulum must step to stop) is the CoM's ground
+# projection plus v / omega_0; over the hind feet, the robot drifts to rest in balance. A robot
+# leaning and hopping forward (the failure this term targets) keeps it ahead of its feet.
+CAPTURE_SCALE_M = 0.05
+MIN_PENDULUM_M = 0.1  # a CoM this low is lying, not balancing: keeps omega_0 finite
+
+
+def capture_point_offset(ctx: RewardContext) -> np.ndarray:
+    """(n, 2) horizontal offset (m) of the instantaneous capture point from the hind feet's midpoint."""
+    xp = xp_of(ctx.com_w)
+    feet = ctx.foot_pos_w[:, 2:].mean(axis=1)  # (n, 3) RR, RL
+    length = xp.maximum(ctx.com_w[:, 2] - feet[:, 2], MIN_PENDULUM_M)
+    omega = xp.sqrt(-GRAVITY_W[2] / length)
+    return ctx.com_w[:, :2] - feet[:, :2] + ctx.com_vel_w[:, :2] / omega[:, None]
+
+
+def balance_capture_point(ctx: RewardContext) -> np.ndarray:
+    """exp(-|xi - p_hind|² / (0.05 m)²) in (0, 1]: 1 with the capture point over the hind feet."""
+    d = capture_point_offset(ctx)
+    return xp_of(d).exp(-(d**2).sum(axis=-1) / CAPTURE_SCALE_M**2)
+
+
 # --- the official code's transition reward (sheet 3): bounded kernels, squared impacts -------
 
 CODE_FLAT_GZ = 0.6  # |g_z| above this: a flat mode's target applies (the code's dead band)
@@ -254,7 +281,7 @@ def code_joint_pose(ctx: RewardContext) -> np.ndarray:
 
 def code_foot_height(ctx: RewardContext) -> np.ndarray:
     """exp(-10 sum_f z_f²) where |g_z| > 0.6, else 0: feet, not links, on the ground."""
-    return _flat(ctx) * xp_of(ctx.q).exp(-CODE_FOOT_HEIGHT_SCALE * (ctx.foot_height_m**2).sum(axis=-1))
+    return _flat(ctx) * xp_of(ctx.q).exp(-CODE_FOOT_HEIGHT_SCALE * (ctx.foot_pos_w[..., 2] ** 2).sum(axis=-1))
 
 
 def mode_at_rest(ctx: RewardContext) -> np.ndarray:
@@ -309,6 +336,7 @@ TERMS = {
         balance_angular_velocity,
         balance_front_feet_contact,
         balance_hind_feet_air,
+        balance_capture_point,
         code_orientation,
         code_height,
         code_joint_pose,

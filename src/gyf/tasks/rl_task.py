@@ -100,6 +100,7 @@ class RLTask:
         self._prev_net_force_z = zeros_like_ns((self.n, len(sim.sensed_body_ids)), ref)
         self._prev_step_acc_z = zeros_like_ns((self.n, len(sim.sensed_body_ids)), ref)
         self._fresh = full_ns(self.n, True, ref, xp.bool)
+        self._prev_com = zeros_like_ns((self.n, 3), ref)
         self._safety = SafetyPeaks(self.n, ref=ref)  # the evaluation's peaks over each episode, for the logs
         self.obs = zeros_like_ns((self.n, self.num_obs), ref)
         self._last_contact_z = zeros_like_ns(self.n, ref)
@@ -169,6 +170,8 @@ class RLTask:
         prev_base_acc = self._safety.previous_acc(base_acc)
         step_acc_z = acc_z.mean(axis=1)  # (n, B): the 20 ms velocity difference
         prev_step_acc_z = xp.where(self._fresh[:, None], step_acc_z, self._prev_step_acc_z)
+        com = copy(sim.subtree_com[:, sim.trunk_id])  # (n, 3): the trunk's subtree is the whole robot
+        com_vel = xp.where(self._fresh[:, None], 0.0, (com - self._prev_com) / CONTROL_DT_S)
         ctx = RewardContext(
             q=sim.qpos[:, 7:19],
             height_m=sim.qpos[:, 2],
@@ -190,7 +193,9 @@ class RLTask:
             ang_vel_b=sim.qvel[:, 3:6],
             foot_contact=env.foot_contact,
             physics_dt_s=PHYSICS_DT_S,
-            foot_height_m=sim.xpos[:, sim.foot_body_ids, 2],
+            foot_pos_w=sim.xpos[:, sim.foot_body_ids],
+            com_w=com,
+            com_vel_w=com_vel,
             step_acc_z=step_acc_z,
             prev_step_acc_z=prev_step_acc_z,
             ground_contact_w=rec.ground_contact_w,
@@ -208,6 +213,7 @@ class RLTask:
                 log[f"Term/{name}"] = float(value[stable].mean())
         self._prev_net_force_z = net_z[:, -1]
         self._prev_step_acc_z = step_acc_z
+        self._prev_com = com
         self._last_contact_z = xp.where(stable, paper_contact_force(rec.contact_w, sim.non_foot_body_ids), 0.0)
         self._last_foot_z = xp.where(stable[:, None], rec.contact_w[:, -1, sim.foot_body_ids, 2], 0.0)
         ground = ground_contact_force(rec.ground_contact_w)  # (n, S)
