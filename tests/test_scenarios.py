@@ -154,6 +154,12 @@ def test_straight_standing_starts_stand_in_the_straight_stance_on_the_hind_feet(
     balance = get_scenario("train_standing_balance").sample(kin, np.random.default_rng(9), 50)
     assert (projected_gravity(balance.qpos[:, 3:7])[:, 0] < -0.99).all()  # tilt <= 0.1 rad: cos 0.1 = 0.995
     assert np.abs(balance.qpos[:, 7:][:, [8, 11]] + 1.0).max() <= 0.1 + 1e-12
+    nudged = get_scenario("train_standing_nudged").sample(kin, np.random.default_rng(9), 200)
+    up = projected_gravity(nudged.qpos[:, 3:7])[:, 0] < -0.9
+    assert 0.3 < up.mean() < 0.55
+    v = nudged.qvel[:, 0:2]
+    assert np.abs(v[up]).max() <= 0.3 and np.abs(v[up]).max() > 0.25 and (v[up, 0] < -0.1).any()
+    assert (v[~up] == 0).all() and (nudged.qvel[:, 2:] == 0).all()  # only the standing starts move
 
 
 def test_train_plus_adds_standing_falls_to_the_paper_mix():

@@ -111,6 +111,7 @@ SCENARIOS: dict[str, Scenario] = {
         Scenario("train_standing", st.sample_train_standing, SceneCfg()),
         Scenario("train_standing_straight", st.sample_train_standing_straight, SceneCfg()),
         Scenario("train_standing_balance", st.sample_train_standing_balance, SceneCfg()),
+        Scenario("train_standing_nudged", st.sample_train_standing_nudged, SceneCfg()),
         Scenario(
             "planner",
             st.sample_planner,

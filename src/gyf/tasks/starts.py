@@ -24,6 +24,9 @@ EVAL_HORIZON_S = 3.0
 STANDUP_HORIZON_S = 12.0
 WORKING_S = 1.0  # the working policy stands this long before the ball
 STAGE_PUSH_M_S = (0.5, 1.5)  # speed towards the drop at the start of `stage`
+# Each horizontal axis of a nudged standing start's velocity: up to 7 cm of capture-point offset
+# on the stance's 0.5 m pendulum (0.3 / sqrt(9.81 / 0.5)), either way.
+NUDGE_M_S = 0.3
 # Planner data (paper, "Data collection"): the working policy rises (the standing task counts a
 # rise within 2 s as a success) and then stands 2 s before the ball; 6 s more leave time for the
 # fall, settling and the recovery. A fifth of the rollouts get no ball, so standing is not
@@ -286,9 +289,13 @@ def sample_standup(kin, rng, k):
     return _near_mode(kin, rng, k, REGULAR, ball=False, max_tilt_rad=0.15, joint_noise_rad=0.1)
 
 
-def sample_near_standing(kin, rng, k, stance: NominalState = STANDING):
-    """Already on the hind feet (tilt <= 0.1 rad, joints +-0.1 rad): the working policy's balance."""
-    return _near_mode(kin, rng, k, stance, ball=False, max_tilt_rad=0.1, joint_noise_rad=0.1, clearance_m=0.001)
+def sample_near_standing(kin, rng, k, stance: NominalState = STANDING, nudge_m_s: float = 0.0):
+    """Already on the hind feet (tilt <= 0.1 rad, joints +-0.1 rad): the working policy's balance;
+    moving at up to ``nudge_m_s`` along each horizontal axis."""
+    st = _near_mode(kin, rng, k, stance, ball=False, max_tilt_rad=0.1, joint_noise_rad=0.1, clearance_m=0.001)
+    if nudge_m_s > 0:
+        st.qvel[:, 0:2] = rng.uniform(-nudge_m_s, nudge_m_s, size=(k, 2))
+    return st
 
 
 def sample_rising(kin, rng, k, stance: NominalState = STANDING):
@@ -307,9 +314,9 @@ def sample_rising(kin, rng, k, stance: NominalState = STANDING):
     return st
 
 
-def sample_train_standing(kin, rng, k, stance: NominalState = STANDING):
+def sample_train_standing(kin, rng, k, stance: NominalState = STANDING, nudge_m_s: float = 0.0):
     """The working policy's training mix: 2/5 near the regular mode, 1/5 part-way up, 2/5 already standing
-    (in ``stance``)."""
+    (in ``stance``, moving at up to ``nudge_m_s`` per horizontal axis)."""
     return mixture(
         kin,
         rng,
@@ -317,7 +324,7 @@ def sample_train_standing(kin, rng, k, stance: NominalState = STANDING):
         [
             (0.4, lambda m: sample_standup(kin, rng, m)),
             (0.2, lambda m: sample_rising(kin, rng, m, stance)),
-            (0.4, lambda m: sample_near_standing(kin, rng, m, stance)),
+            (0.4, lambda m: sample_near_standing(kin, rng, m, stance, nudge_m_s)),
         ],
     )
 
@@ -327,6 +334,13 @@ def sample_train_standing_straight(kin, rng, k):
     ground) instead of the crouch (2.5 cm), for ``--task.stance straight``: the crouch's starts put
     the calves where sitting on them is a step away."""
     return sample_train_standing(kin, rng, k, STANDING_STRAIGHT)
+
+
+def sample_train_standing_nudged(kin, rng, k):
+    """``train_standing_straight`` with its standing starts moving: each horizontal axis of the whole
+    robot's velocity uniform in +-NUDGE_M_S, so that the policy meets the CoM drifting behind its
+    feet as often as ahead (the official standing task starts at up to 0.5 m/s per axis, sheet 5.2)."""
+    return sample_train_standing(kin, rng, k, STANDING_STRAIGHT, nudge_m_s=NUDGE_M_S)
 
 
 def sample_train_standing_balance(kin, rng, k):
