@@ -8,6 +8,7 @@ from gyf.tasks.rewards import (
     RewardContext,
     balance_angular_velocity,
     balance_capture_point,
+    balance_com_speed,
     balance_front_feet_contact,
     balance_hind_feet_air,
     code_standing_height,
@@ -233,3 +234,8 @@ def test_the_capture_point_term_reads_the_cm_offset_and_velocity_from_the_hind_f
     assert balance_capture_point(moving)[0] == pytest.approx(np.exp(-1.0))
     coming = ctx(foot_pos_w=feet, com_w=np.array([[0.15, 0.0, 0.52]]), com_vel_w=np.array([[-v, 0.0, 0.0]]))
     assert balance_capture_point(coming)[0] == pytest.approx(1.0)
+
+
+def test_the_com_speed_term_is_the_squared_horizontal_speed_of_the_cm():
+    moving = ctx(com_vel_w=np.array([[0.3, -0.4, 2.0], [0.0, 0.0, -1.0]]))  # vertical speed is not counted
+    np.testing.assert_allclose(balance_com_speed(moving), [0.25, 0.0])

@@ -223,6 +223,11 @@ def balance_hind_feet_air(ctx: RewardContext) -> np.ndarray:
     return 2.0 - xp_of(ctx.height_m).astype(ctx.foot_contact[:, 2:].sum(axis=-1), ctx.height_m.dtype)
 
 
+def balance_com_speed(ctx: RewardContext) -> np.ndarray:
+    """|v_xy|² of the robot's CoM over the step (m²/s²): walking about instead of standing in place."""
+    return (ctx.com_vel_w[:, :2] ** 2).sum(axis=-1)
+
+
 # On two point feet the CoM must come to rest over them. The instantaneous capture point (Pratt
 # et al. 2006: where a linear inverted pendulum must step to stop) is the CoM's ground
 # projection plus v / omega_0; over the hind feet, the robot drifts to rest in balance. A robot
@@ -336,6 +341,7 @@ TERMS = {
         balance_angular_velocity,
         balance_front_feet_contact,
         balance_hind_feet_air,
+        balance_com_speed,
         balance_capture_point,
         code_orientation,
         code_height,
