@@ -20,6 +20,7 @@ from gyf.tasks.rewards import (
     smooth_action_rate,
     smooth_torque,
     stable_mode_bonus,
+    stable_mode_streak,
     standing_height,
     standing_height_wide,
     standing_orientation,
@@ -52,6 +53,7 @@ def ctx(**kw):
         last_action=np.zeros((n, 12)),
         mode=np.array([Mode.REGULAR]),
         goal_modes=(Mode.REGULAR, Mode.REVERSED),
+        goal_streak_s=np.zeros(n),
         ang_vel_b=np.zeros((n, 3)),
         foot_contact=np.ones((n, 4), dtype=bool),
         physics_dt_s=DT,
@@ -239,3 +241,7 @@ def test_the_capture_point_term_reads_the_cm_offset_and_velocity_from_the_hind_f
 def test_the_com_speed_term_is_the_squared_horizontal_speed_of_the_cm():
     moving = ctx(com_vel_w=np.array([[0.3, -0.4, 2.0], [0.0, 0.0, -1.0]]))  # vertical speed is not counted
     np.testing.assert_allclose(balance_com_speed(moving), [0.25, 0.0])
+
+
+def test_the_streak_term_ramps_over_a_second_of_unbroken_stance():
+    np.testing.assert_allclose(stable_mode_streak(ctx(goal_streak_s=np.array([0.0, 0.25, 1.0, 3.0]))), [0, 0.25, 1, 1])

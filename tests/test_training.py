@@ -29,12 +29,12 @@ from gyf.tasks.actions import (
 )
 from gyf.tasks.fall_env import EnvCfg
 from gyf.tasks.kinematics import Kinematics, pitched_up_quat
-from gyf.tasks.modes import REGULAR, REVERSED, STANDING
+from gyf.tasks.modes import REGULAR, REVERSED, STANDING, Mode
 from gyf.tasks.observations import NoiseCfg
 from gyf.tasks.recovery import RecoveryTask, RecoveryTaskCfg
 from gyf.tasks.rl_task import training_env
 from gyf.tasks.scenarios import get_scenario
-from gyf.tasks.standing import StandingTask, StandingTaskCfg
+from gyf.tasks.standing import StandingRewardScales, StandingTask, StandingTaskCfg
 from gyf.tasks.starts import sample_near_standing
 from gyf.tasks.transition import TransitionTask, TransitionTaskCfg
 from gyf.training.config import TRAIN_CFGS, PPOCfg, TrainCfg, effective_ppo
@@ -304,6 +304,26 @@ def test_standing_and_recovery_tasks_pull_towards_their_mode(task_cfg, task_cls,
     # The bonus counts exactly the environments the classifier puts in the task's goal mode after the step.
     in_goal = np.isin(task.env.modes(), task.goal_modes).mean()
     assert step.log["Term/stable_mode_bonus"] == pytest.approx(in_goal)
+
+
+def test_the_stance_streak_counts_unbroken_control_steps_and_restarts_with_the_episode(monkeypatch):
+    """Env 0 stands for 3 steps, steps out for one, stands again, then its episode restarts; env 1 never stands."""
+    cfg = StandingTaskCfg(
+        env=EnvCfg(SimCfg(num_envs=2, nthread=1)), rewards=StandingRewardScales(stable_mode_streak=1.0)
+    )
+    task = StandingTask(cfg, seed=0)
+    task.reset()
+    monkeypatch.setattr(task, "terminated", lambda: np.zeros(2, dtype=bool))
+    S, N = Mode.STANDING, Mode.NONE
+    script = iter([S, S, S, N, S, S])
+    monkeypatch.setattr(task.env, "modes", lambda: np.array([next(script), N]))
+    streaks = []
+    for k in range(6):
+        if k == 5:
+            task._begin(np.array([0]))
+        task.episode_step[:] = 0
+        streaks.append(2 * task.step(np.zeros((2, 12))).log["Term/stable_mode_streak"])  # the mean over 2 envs
+    np.testing.assert_allclose(streaks, [0.02, 0.04, 0.06, 0.0, 0.02, 0.02])
 
 
 def test_standing_task_rewards_standing_over_lying():

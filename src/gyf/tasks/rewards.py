@@ -31,6 +31,8 @@ class RewardContext:
     torque (n, S, 12), action (n, 12), last_action (n, 12): joint torques and targets (rad).
     mode (n,): the classifier's stable mode after the step (values of ``Mode``).
     goal_modes: the stable modes that count as the task's success.
+    goal_streak_s (n,): how long the robot has been in a goal mode without a break, this step
+    included (0 out of one).
     ang_vel_b (n, 3): trunk angular velocity (body frame); foot_contact (n, 4) bool, FR FL RR RL.
     foot_pos_w (n, 4, 3): world positions of the foot centres.
     com_w (n, 3), com_vel_w (n, 3): the robot's centre of mass and its velocity over the step
@@ -59,6 +61,7 @@ class RewardContext:
     last_action: np.ndarray
     mode: np.ndarray
     goal_modes: tuple[int, ...]
+    goal_streak_s: np.ndarray
     ang_vel_b: np.ndarray
     foot_contact: np.ndarray
     physics_dt_s: float
@@ -159,11 +162,23 @@ def smooth_action_rate(ctx: RewardContext) -> np.ndarray:
 # --- task success -----------------------------------------------------------------
 
 
+def in_goal_mode(mode: np.ndarray, goal_modes: tuple[int, ...]) -> np.ndarray:
+    """(n,) bool: the classifier's mode is one of the task's goal modes."""
+    return xp_of(mode).any(mode[:, None] == const(goal_modes, mode), axis=1)
+
+
 def stable_mode_bonus(ctx: RewardContext) -> np.ndarray:
     """1 where the robot is settled in one of the task's goal modes (the evaluation's classifier)."""
-    xp = xp_of(ctx.mode)
-    goal = xp.any(ctx.mode[:, None] == const(ctx.goal_modes, ctx.mode), axis=1)
-    return xp.astype(goal, ctx.height_m.dtype)
+    return xp_of(ctx.mode).astype(in_goal_mode(ctx.mode, ctx.goal_modes), ctx.height_m.dtype)
+
+
+STREAK_RAMP_S = 1.0
+
+
+def stable_mode_streak(ctx: RewardContext) -> np.ndarray:
+    """min(t / 1 s, 1) in [0, 1], t the unbroken time in a goal mode: a robot that keeps stepping out
+    of its stance and back earns little of it, one that stays put for a second all of it."""
+    return xp_of(ctx.goal_streak_s).clip(ctx.goal_streak_s / STREAK_RAMP_S, 0.0, 1.0)
 
 
 # --- balance: the working policy on its hind feet ------------------------------------
@@ -334,6 +349,7 @@ TERMS = {
         smooth_torque,
         smooth_action_rate,
         stable_mode_bonus,
+        stable_mode_streak,
         standing_orientation,
         standing_height,
         standing_height_wide,

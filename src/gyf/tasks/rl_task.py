@@ -24,7 +24,7 @@ from gyf.tasks.actions import NUM_ACTIONS, ActionSpace, joint_target_map
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.modes import MODE_NAMES, Mode, NominalState
 from gyf.tasks.observations import OBS_HISTORY_DIM, projected_gravity
-from gyf.tasks.rewards import TERMS, RewardContext
+from gyf.tasks.rewards import TERMS, RewardContext, in_goal_mode
 from gyf.tasks.safety import SafetyPeaks
 from gyf.tasks.scenarios import get_scenario
 
@@ -101,6 +101,7 @@ class RLTask:
         self._prev_step_acc_z = zeros_like_ns((self.n, len(sim.sensed_body_ids)), ref)
         self._fresh = full_ns(self.n, True, ref, xp.bool)
         self._prev_com = zeros_like_ns((self.n, 3), ref)
+        self._goal_streak_s = zeros_like_ns(self.n, ref)
         self._safety = SafetyPeaks(self.n, ref=ref)  # the evaluation's peaks over each episode, for the logs
         self.obs = zeros_like_ns((self.n, self.num_obs), ref)
         self._last_contact_z = zeros_like_ns(self.n, ref)
@@ -130,6 +131,7 @@ class RLTask:
         self._safety.reset(ids)
         self._last_contact_z[ids] = 0.0
         self._last_foot_z[ids] = 0.0
+        self._goal_streak_s[ids] = 0.0
         self.episode_step[ids] = 0
 
     def privileged(self) -> np.ndarray:
@@ -172,6 +174,7 @@ class RLTask:
         prev_step_acc_z = xp.where(self._fresh[:, None], step_acc_z, self._prev_step_acc_z)
         com = copy(sim.subtree_com[:, sim.trunk_id])  # (n, 3): the trunk's subtree is the whole robot
         com_vel = xp.where(self._fresh[:, None], 0.0, (com - self._prev_com) / CONTROL_DT_S)
+        streak = xp.where(in_goal_mode(stable_mode, self.goal_modes), self._goal_streak_s + CONTROL_DT_S, 0.0)
         ctx = RewardContext(
             q=sim.qpos[:, 7:19],
             height_m=sim.qpos[:, 2],
@@ -190,6 +193,7 @@ class RLTask:
             last_action=last_action,
             mode=stable_mode,
             goal_modes=self.goal_modes,
+            goal_streak_s=streak,
             ang_vel_b=sim.qvel[:, 3:6],
             foot_contact=env.foot_contact,
             physics_dt_s=PHYSICS_DT_S,
@@ -214,6 +218,7 @@ class RLTask:
         self._prev_net_force_z = net_z[:, -1]
         self._prev_step_acc_z = step_acc_z
         self._prev_com = com
+        self._goal_streak_s = streak
         self._last_contact_z = xp.where(stable, paper_contact_force(rec.contact_w, sim.non_foot_body_ids), 0.0)
         self._last_foot_z = xp.where(stable[:, None], rec.contact_w[:, -1, sim.foot_body_ids, 2], 0.0)
         ground = ground_contact_force(rec.ground_contact_w)  # (n, S)

@@ -50,6 +50,7 @@ class StandingRewardScales:
     standing_height_wide: float = 0.0  # off by default: the wider pull, to A/B against standing_height
     code_standing_height: float = 0.0  # off by default: the official code's unfading height pull
     stable_mode_bonus: float = 1.0
+    stable_mode_streak: float = 0.0  # off by default: A/B run S24k
     transition_joint_distance: float = -0.05
     # On two point feet the pitch can only be balanced by stepping and hopping: keep those cheap.
     balance_angular_velocity: float = -0.005
