@@ -1,11 +1,14 @@
 """How a working policy's balance on the hind feet fails: from the straight stance
-(`train_standing_balance`, 3 s), which rollouts fall, when and which way, and where the robot's
-CoM sits against its hind feet while it stays up (docs/training.md, runs S18-S19).
+(`train_standing_balance`, 3 s) or over `standup` (12 s), which rollouts fall, when and which way,
+where the robot's CoM sits against its hind feet while it stays up (docs/training.md, runs
+S18-S19), and how its stance breaks up over the rollout's second half: unbroken spells in the
+standing mode, the steps out of it and which of the classifier's conditions they miss (runs S24).
 
-    python scripts/standing_balance.py CHECKPOINT [ROLLOUTS] [SEED]     (default 200 rollouts, seed 3)
+    python scripts/standing_balance.py CHECKPOINT [ROLLOUTS] [SEED] [SCENARIO]
+    (default 200 rollouts, seed 3, train_standing_balance)
 
-A rollout has fallen once the trunk's forward axis tips below f_z = 0.5 (the standing task's
-termination) or the trunk drops below 0.16 m. The CoM offset is measured along the trunk's back
+A rollout has fallen once, after being upright (f_z > 0.9), the trunk's forward axis tips below
+f_z = 0.5 or the trunk drops below 0.16 m (the standing task's terminations). The CoM offset is measured along the trunk's back
 (its body z axis, projected on the ground): positive behind the hind feet, negative ahead of them.
 """
 
@@ -17,15 +20,16 @@ import numpy as np
 from gyf.controllers.handover import scenario_driver
 from gyf.sim.batch_sim import CONTROL_DT_S, SimCfg
 from gyf.tasks.fall_env import EnvCfg, FallEnv
-from gyf.tasks.modes import Mode
+from gyf.tasks.modes import STANDING, Mode, ModeThresholds
 from gyf.tasks.observations import projected_gravity
 from gyf.tasks.scenarios import get_scenario
-from gyf.tasks.standing import FALLEN_HEIGHT_M, TIPPED_FORWARD_Z
+from gyf.tasks.standing import FALLEN_HEIGHT_M, TIPPED_FORWARD_Z, UPRIGHT_FORWARD_Z
 
 
-def balance_log(checkpoint: Path, n: int, seed: int) -> dict[str, np.ndarray]:
-    """Per control step (T, n): forward_z, g_z, trunk height, the CoM offset (m), hind feet down, speed, mode, distance from the start."""
-    sc = get_scenario("train_standing_balance")
+def balance_log(checkpoint: Path, n: int, seed: int, scenario: str) -> dict[str, np.ndarray]:
+    """Per control step (T, n): forward_z, g_z, trunk height, the CoM offset (m), hind feet down,
+    horizontal and angular speed, front feet up, mode, distance from the start."""
+    sc = get_scenario(scenario)
     env = FallEnv(sc, EnvCfg(SimCfg(num_envs=n)), seed=seed)
     ctrl = scenario_driver("standing", n, sc.handover, lambda: env.active, checkpoint=checkpoint)
     obs = env.reset()
@@ -34,7 +38,17 @@ def balance_log(checkpoint: Path, n: int, seed: int) -> dict[str, np.ndarray]:
     start_xy = s.qpos[:, :2].copy()
     xmat = s.batch.bind("xmat")  # (n, nbody, 9)
     hind = s.foot_body_ids[2:]
-    names = ("forward_z", "g_z", "height_m", "com_offset_m", "hind_down", "speed_m_s", "mode", "travel_m")
+    names = (
+        "forward_z",
+        "g_z",
+        "height_m",
+        "com_offset_m",
+        "hind_down",
+        "speed_m_s",
+        "lin_speed_m_s",
+        "ang_speed_rad_s",
+    )
+    names += ("front_up", "mode", "travel_m")
     log = {k: np.zeros((env.horizon_steps, n)) for k in names}
     for t in range(env.horizon_steps):
         obs = env.step(ctrl.act(obs)).obs_history
@@ -46,20 +60,62 @@ def balance_log(checkpoint: Path, n: int, seed: int) -> dict[str, np.ndarray]:
         log["com_offset_m"][t] = (com * back).sum(axis=1)
         log["hind_down"][t] = env.foot_contact[:, 2:].sum(axis=1)
         log["speed_m_s"][t] = np.linalg.norm(s.qvel[:, :2], axis=1)
+        log["lin_speed_m_s"][t] = np.linalg.norm(s.qvel[:, :3], axis=1)
+        log["ang_speed_rad_s"][t] = np.linalg.norm(s.qvel[:, 3:6], axis=1)
+        log["front_up"][t] = ~env.foot_contact[:, :2].any(axis=1)
         log["mode"][t] = env.modes()
         log["travel_m"][t] = np.linalg.norm(s.qpos[:, :2] - start_xy, axis=1)
     return log
 
 
-def main(checkpoint: Path, n: int, seed: int) -> None:
-    log = balance_log(checkpoint, n, seed)
+def spells(flags: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Lengths (steps) of the unbroken runs of True in each column of flags (T, n), and the column of each."""
+    padded = np.pad(flags.astype(np.int8), ((1, 1), (0, 0)))
+    col, step = np.nonzero(np.diff(padded, axis=0).T)  # column-major: each column's edges in time order
+    return step[1::2] - step[::2], col[::2]
+
+
+def stance_report(log: dict[str, np.ndarray]) -> None:
+    """How the stance breaks up over the second half of the rollouts."""
     T = len(log["mode"])
-    fell_at = (log["forward_z"] < TIPPED_FORWARD_Z) | (log["height_m"] < FALLEN_HEIGHT_M)
+    half = {k: v[T // 2 :] for k, v in log.items()}
+    up = half["mode"] == Mode.STANDING  # (T/2, n)
+    length, col = spells(up)
+    longest = np.zeros(up.shape[1])
+    np.maximum.at(longest, col, length)
+    dt, seconds = CONTROL_DT_S, up.shape[0] * CONTROL_DT_S
+    print(f"over the last {seconds:.1f} s: in the standing mode {up.mean():.1%} of the time", end="")
+    print(f" (per rollout, quartiles {', '.join(f'{q:.0%}' for q in np.quantile(up.mean(axis=0), [0.25, 0.5, 0.75]))})")
+    if length.size:
+        print(
+            f"  unbroken spells: median {np.median(length) * dt:.2f} s; {length.size / up.shape[1] / seconds:.1f} steps out per s;",
+            end="",
+        )
+        print(f" each rollout's longest: median {np.median(longest) * dt:.2f} s, max {longest.max() * dt:.2f} s")
+    th, out = ModeThresholds(), ~up
+    if out.any():
+        conditions = {
+            "both hind feet down": half["hind_down"] == 2,
+            "front feet up": half["front_up"] > 0,
+            f"speed < {th.max_lin_speed_m_s} m/s": half["lin_speed_m_s"] < th.max_lin_speed_m_s,
+            f"body rate < {th.max_ang_speed_rad_s} rad/s": half["ang_speed_rad_s"] < th.max_ang_speed_rad_s,
+            "trunk high enough": half["height_m"] > th.min_height_frac * STANDING.height_m,
+        }
+        held = ", ".join(f"{name} {c[out].mean():.0%}" for name, c in conditions.items())
+        print(f"  while out of it: {held}")
+
+
+def main(checkpoint: Path, n: int, seed: int, scenario: str) -> None:
+    log = balance_log(checkpoint, n, seed, scenario)
+    T = len(log["mode"])
+    # As the standing task ends its episodes: falls count once the robot has been upright.
+    was_upright = np.maximum.accumulate(log["forward_z"] > UPRIGHT_FORWARD_Z, axis=0)
+    fell_at = was_upright & ((log["forward_z"] < TIPPED_FORWARD_Z) | (log["height_m"] < FALLEN_HEIGHT_M))
     fell = fell_at.any(axis=0)
     t_fall = np.where(fell, fell_at.argmax(axis=0), T)
     up, down = ~fell, np.nonzero(fell)[0]
     end = log["mode"][-1]
-    print(f"{n} rollouts of {T * CONTROL_DT_S:.0f} s from the straight stance, seed {seed}")
+    print(f"{n} rollouts of {T * CONTROL_DT_S:.0f} s of {scenario}, seed {seed}")
     print(f"  end standing: {(end == Mode.STANDING).mean():.1%}; fallen: {fell.mean():.1%}", end="")
     if down.size:
         backwards = (log["g_z"][t_fall[down], down] > 0).mean()
@@ -75,11 +131,11 @@ def main(checkpoint: Path, n: int, seed: int) -> None:
         print(f"  ... both hind feet down {(log['hind_down'][:, up] == 2).mean():.0%} of the time, ", end="")
         print(f"moving faster than 0.5 m/s {(log['speed_m_s'][:, up] > 0.5).mean():.0%}", end="")
         print(f", {log['travel_m'][-1, up].mean():.2f} m from the start at the end")
+    stance_report(log)
 
 
 if __name__ == "__main__":
     if len(sys.argv) < 2:
-        sys.exit("usage: python scripts/standing_balance.py CHECKPOINT [ROLLOUTS] [SEED]")
-    main(
-        Path(sys.argv[1]), int(sys.argv[2]) if len(sys.argv) > 2 else 200, int(sys.argv[3]) if len(sys.argv) > 3 else 3
-    )
+        sys.exit("usage: python scripts/standing_balance.py CHECKPOINT [ROLLOUTS] [SEED] [SCENARIO]")
+    args = sys.argv[1:] + [None] * 3
+    main(Path(args[0]), int(args[1] or 200), int(args[2] or 3), args[3] or "train_standing_balance")
