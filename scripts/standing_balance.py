@@ -8,8 +8,9 @@ standing mode, the steps out of it and which of the classifier's conditions they
     (default 200 rollouts, seed 3, train_standing_balance)
 
 A rollout has fallen once, after being upright (f_z > 0.9), the trunk's forward axis tips below
-f_z = 0.5 or the trunk drops below 0.16 m (the standing task's terminations). The CoM offset is measured along the trunk's back
-(its body z axis, projected on the ground): positive behind the hind feet, negative ahead of them.
+f_z = 0.5 or the trunk drops below 0.16 m (the standing task's terminations). The CoM offset is
+measured along the trunk's back (its body z axis, projected on the ground): positive behind the
+hind feet, negative ahead of them.
 """
 
 import sys
@@ -47,8 +48,10 @@ def balance_log(checkpoint: Path, n: int, seed: int, scenario: str) -> dict[str,
         "speed_m_s",
         "lin_speed_m_s",
         "ang_speed_rad_s",
+        "front_up",
+        "mode",
+        "travel_m",
     )
-    names += ("front_up", "mode", "travel_m")
     log = {k: np.zeros((env.horizon_steps, n)) for k in names}
     for t in range(env.horizon_steps):
         obs = env.step(ctrl.act(obs)).obs_history
