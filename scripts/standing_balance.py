@@ -21,15 +21,15 @@ import numpy as np
 from gyf.controllers.handover import scenario_driver
 from gyf.sim.batch_sim import CONTROL_DT_S, SimCfg
 from gyf.tasks.fall_env import EnvCfg, FallEnv
-from gyf.tasks.modes import STANDING, Mode, ModeThresholds
+from gyf.tasks.modes import STANDING_CONDITIONS, Mode
 from gyf.tasks.observations import projected_gravity
 from gyf.tasks.scenarios import get_scenario
 from gyf.tasks.standing import FALLEN_HEIGHT_M, TIPPED_FORWARD_Z, UPRIGHT_FORWARD_Z
 
 
 def balance_log(checkpoint: Path, n: int, seed: int, scenario: str) -> dict[str, np.ndarray]:
-    """Per control step (T, n): forward_z, g_z, trunk height, the CoM offset (m), hind feet down,
-    horizontal and angular speed, front feet up, mode, distance from the start."""
+    """Per control step (T, n): forward_z, g_z, trunk height, the CoM offset (m), horizontal speed,
+    mode, distance from the start, and each of the standing mode's conditions (``standing_conditions``)."""
     sc = get_scenario(scenario)
     env = FallEnv(sc, EnvCfg(SimCfg(num_envs=n)), seed=seed)
     ctrl = scenario_driver("standing", n, sc.handover, lambda: env.active, checkpoint=checkpoint)
@@ -44,13 +44,10 @@ def balance_log(checkpoint: Path, n: int, seed: int, scenario: str) -> dict[str,
         "g_z",
         "height_m",
         "com_offset_m",
-        "hind_down",
         "speed_m_s",
-        "lin_speed_m_s",
-        "ang_speed_rad_s",
-        "front_up",
         "mode",
         "travel_m",
+        *STANDING_CONDITIONS,
     )
     log = {k: np.zeros((env.horizon_steps, n)) for k in names}
     for t in range(env.horizon_steps):
@@ -61,12 +58,10 @@ def balance_log(checkpoint: Path, n: int, seed: int, scenario: str) -> dict[str,
         com = s.subtree_com[:, s.trunk_id, :2] - s.xpos[:, hind, :2].mean(axis=1)
         log["forward_z"][t], log["g_z"][t], log["height_m"][t] = -g[:, 0], g[:, 2], s.qpos[:, 2]
         log["com_offset_m"][t] = (com * back).sum(axis=1)
-        log["hind_down"][t] = env.foot_contact[:, 2:].sum(axis=1)
         log["speed_m_s"][t] = np.linalg.norm(s.qvel[:, :2], axis=1)
-        log["lin_speed_m_s"][t] = np.linalg.norm(s.qvel[:, :3], axis=1)
-        log["ang_speed_rad_s"][t] = np.linalg.norm(s.qvel[:, 3:6], axis=1)
-        log["front_up"][t] = ~env.foot_contact[:, :2].any(axis=1)
         log["mode"][t] = env.modes()
+        for name, met in env.standing_conditions().items():
+            log[name][t] = met
         log["travel_m"][t] = np.linalg.norm(s.qpos[:, :2] - start_xy, axis=1)
     return log
 
@@ -95,17 +90,10 @@ def stance_report(log: dict[str, np.ndarray]) -> None:
             end="",
         )
         print(f" each rollout's longest: median {np.median(longest) * dt:.2f} s, max {longest.max() * dt:.2f} s")
-    th, out = ModeThresholds(), ~up
+    out = ~up
     if out.any():
-        conditions = {
-            "both hind feet down": half["hind_down"] == 2,
-            "front feet up": half["front_up"] > 0,
-            f"speed < {th.max_lin_speed_m_s} m/s": half["lin_speed_m_s"] < th.max_lin_speed_m_s,
-            f"body rate < {th.max_ang_speed_rad_s} rad/s": half["ang_speed_rad_s"] < th.max_ang_speed_rad_s,
-            "trunk high enough": half["height_m"] > th.min_height_frac * STANDING.height_m,
-        }
-        held = ", ".join(f"{name} {c[out].mean():.0%}" for name, c in conditions.items())
-        print(f"  while out of it: {held}")
+        held = ", ".join(f"{name} {half[name][out].mean():.0%}" for name in STANDING_CONDITIONS)
+        print(f"  while out of it, the conditions met: {held}")
 
 
 def main(checkpoint: Path, n: int, seed: int, scenario: str) -> None:
@@ -131,7 +119,7 @@ def main(checkpoint: Path, n: int, seed: int, scenario: str) -> None:
     if up.any():
         off = 100 * log["com_offset_m"][:, up]
         print(f"  standing rollouts' CoM offset: mean {off.mean():+.1f} cm, median {np.median(off):+.1f} cm")
-        print(f"  ... both hind feet down {(log['hind_down'][:, up] == 2).mean():.0%} of the time, ", end="")
+        print(f"  ... both hind feet down {log['both_hind_feet_down'][:, up].mean():.0%} of the time, ", end="")
         print(f"moving faster than 0.5 m/s {(log['speed_m_s'][:, up] > 0.5).mean():.0%}", end="")
         print(f", {log['travel_m'][-1, up].mean():.2f} m from the start at the end")
     stance_report(log)

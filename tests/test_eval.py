@@ -107,6 +107,7 @@ def test_ball_scenario_records_the_working_policy():
 def test_standup_reports_standing_success():
     r = run_rollouts("hold-regular", "standup", 2, seed=0, env_cfg=EnvCfg(SimCfg(num_envs=2)), show_progress=False)
     assert r.summary["standing_success_fraction"] == 0.0  # holding the regular pose never stands up
+    assert r.summary["upright_on_hind_feet_fraction"] == 0.0
     assert r.summary["final_mode_fraction"]["regular"] == 1.0
     assert r.contact_series_n.shape == (2, 12 * 50 * 4)
     assert r.summary["stance_non_foot_contact_n"] < 1.0  # on its four feet, nothing else touches
@@ -130,6 +131,9 @@ def test_the_standing_rollouts_stance_is_averaged_over_the_rollouts_that_stand()
     r = run_rollouts("standing", "standup", 2, seed=0, env_cfg=EnvCfg(SimCfg(num_envs=2)), show_progress=False)
     up = r.summary["stance_of_standing_rollouts"]
     assert up["rollouts"] == round(2 * r.summary["standing_success_fraction"]) == 2  # the shipped policy rises
+    # ... onto its shins (docs/results.md): more than its feet on the ground, so not on its hind legs alone
+    assert r.summary["stance_non_foot_contact_n"] > 5.0
+    assert r.summary["upright_on_hind_feet_fraction"] == 0.0
     assert up["non_foot_contact_n"] == pytest.approx(r.summary["stance_non_foot_contact_n"])
     assert up["under_5n_fraction"] == r.summary["stance_under_5n_fraction"]
 

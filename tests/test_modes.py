@@ -5,7 +5,18 @@ import pytest
 
 from gyf.robot.go1_model import SceneCfg
 from gyf.tasks.kinematics import Kinematics
-from gyf.tasks.modes import REGULAR, REVERSED, STANDING, STANDING_STRAIGHT, Mode, ModeThresholds, classify_modes
+from gyf.tasks.modes import (
+    REGULAR,
+    REVERSED,
+    STANDING,
+    STANDING_CONDITIONS,
+    STANDING_STRAIGHT,
+    Mode,
+    ModeThresholds,
+    classify_modes,
+    standing_conditions,
+    upright_on_hind_feet,
+)
 
 TH = ModeThresholds()
 FEET = np.ones((1, 4), dtype=bool)
@@ -44,6 +55,29 @@ def test_standing_needs_both_hind_feet_down_and_both_front_feet_up():
     assert mode(STANDING.height_m, g, feet=np.array([[True, False, True, True]])) == Mode.NONE
     assert mode(STANDING.height_m, g, feet=np.array([[False, False, True, False]])) == Mode.NONE
     assert mode(STANDING.height_m, [-0.85, 0.0, -0.527], feet=HIND) == Mode.NONE  # nose up, but |g_z| > 0.5
+
+
+def upright(height, g, feet, v=STILL, w=STILL):
+    c = standing_conditions(np.array([height]), np.array([g], dtype=float), v, w, feet)
+    return bool(upright_on_hind_feet(c, feet)[0])
+
+
+def test_the_standing_mode_is_its_named_conditions():
+    c = standing_conditions(np.array([STANDING.height_m]), STANDING.gravity_b[None], STILL, STILL, HIND)
+    assert tuple(c) == STANDING_CONDITIONS and all(bool(m[0]) for m in c.values())
+    c = standing_conditions(np.array([0.2]), STANDING.gravity_b[None], np.array([[0.6, 0.0, 0.0]]), STILL, HIND)
+    assert {k for k, m in c.items() if not m[0]} == {"settled", "high_enough"}  # 0.2 m < 0.6 x 0.456 m
+
+
+def test_a_robot_mid_step_is_on_its_hind_legs_but_not_in_the_standing_mode():
+    g, one_hind = STANDING.gravity_b, np.array([[False, False, True, False]])
+    fast = np.array([[0.8, 0.0, 0.0]])
+    assert mode(STANDING.height_m, g, feet=one_hind) == Mode.NONE
+    assert upright(STANDING.height_m, g, one_hind, v=fast)  # stepping: moving, one foot down
+    assert not upright(STANDING.height_m, g, np.zeros((1, 4), dtype=bool))  # both hind feet in the air
+    assert not upright(STANDING.height_m, g, np.array([[True, False, True, True]]))  # a front foot down
+    assert not upright(0.6 * STANDING.height_m - 0.001, g, HIND)  # sunk onto the shins
+    assert not upright(STANDING.height_m, [-0.85, 0.0, -0.527], HIND)  # |g_z| > 0.5
 
 
 @pytest.mark.parametrize("pose", [STANDING, STANDING_STRAIGHT])

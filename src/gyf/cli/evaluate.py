@@ -180,6 +180,11 @@ def run_eval(cmd: EvalCmd) -> None:
         table.add_row(
             "standing success (up within 2 s, up at the end)", f"{100 * s['standing_success_fraction']:.1f} %", ""
         )
+        table.add_row(
+            "... on the hind legs at the end, a foot may be mid-step",
+            f"{100 * s['upright_on_hind_feet_fraction']:.1f} %",
+            "",
+        )
     table.add_row("unstable resets", str(s["unstable_resets"]), "")
     Console().print(table)
     print(f"wrote {cmd.out}/rollouts.csv, summary.json, series.npz in {s['wall_s']:.1f} s")

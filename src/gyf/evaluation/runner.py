@@ -34,7 +34,7 @@ from gyf.sim.arrays import vec_norm
 from gyf.sim.batch_sim import CONTROL_DT_S, SUBSTEPS
 from gyf.sim.physics import kinematic_acc, paper_contact_force
 from gyf.tasks.fall_env import EnvCfg, FallEnv
-from gyf.tasks.modes import MODE_NAMES, Mode
+from gyf.tasks.modes import MODE_NAMES, Mode, upright_on_hind_feet
 from gyf.tasks.safety import METRIC_KEYS, PaperProtocolPeaks, SafetyPeaks
 from gyf.tasks.scenarios import Scenario, get_scenario
 
@@ -116,6 +116,7 @@ def run_rollouts(
     peaks = {k: np.full(rollouts, np.nan) for k in METRIC_KEYS}
     paper_peaks = {k: np.full(rollouts, np.nan) for k in METRIC_KEYS}
     final_mode = np.zeros(rollouts, dtype=np.int64)
+    upright_end = np.zeros(rollouts, dtype=bool)  # standup: on the hind legs at the end (a foot may be mid-step)
     unstable_all = np.zeros(rollouts, dtype=bool)
     peak_body = np.full(rollouts, -1, dtype=np.int64)
     contact = np.zeros((rollouts, steps * SUBSTEPS), dtype=np.float32)
@@ -170,6 +171,7 @@ def run_rollouts(
                 peaks[key][sl] = np.where(ok, res[key][:k], np.nan)
                 paper_peaks[key][sl] = np.where(ok, paper_res[key][:k], np.nan)
             final_mode[sl] = np.where(ok, env.modes()[:k], Mode.NONE)
+            upright_end[sl] = ok & upright_on_hind_feet(env.standing_conditions(), env.foot_contact)[:k]
             peak_body[sl] = safety.peak_body[:k]
             stood_up[sl] = standing_by[:k]
             unstable_all[sl] = bad[:k]
@@ -187,6 +189,12 @@ def run_rollouts(
         ok = ~unstable_all
         success = stood_up & (final_mode == Mode.STANDING)
         summary["standing_success_fraction"] = float(success[ok].mean()) if ok.any() else 0.0
+        # The standing mode wants both hind feet down and the robot settled at the last step; on two
+        # point feet the pitch is balanced by stepping. Up in time and, at the end, still on the hind
+        # legs with nothing else on the ground (over the last step), whether or not a foot is mid-step:
+        on_feet_only = contact[:, -SUBSTEPS:].mean(axis=1) < STANCE_TARGET_N
+        upright = stood_up & upright_end & on_feet_only
+        summary["upright_on_hind_feet_fraction"] = float(upright[ok].mean()) if ok.any() else 0.0
         # A robot kneeling on its shins stands on more than its feet: the non-foot ground contact
         # it leans on, per rollout averaged over the last second, then over the rollouts.
         last = contact[:, -int(round(STANCE_WINDOW_S / PHYSICS_DT_S)) :].mean(axis=1)

@@ -15,7 +15,7 @@ from gyf.sim.batch_sim import CONTROL_DT_S, SimCfg, StepRecord, make_sim
 from gyf.sim.command import PDCommand
 from gyf.sim.randomization import RandomizationCfg, apply_randomization
 from gyf.tasks.kinematics import Kinematics
-from gyf.tasks.modes import classify_modes
+from gyf.tasks.modes import classify_modes, standing_conditions
 from gyf.tasks.observations import (
     ANG_VEL,
     FOOT_CONTACT_THRESHOLD_N,
@@ -189,14 +189,20 @@ class FallEnv:
             if self.scenario.handover == "ball_contact":
                 self.active[ids] = True  # a ball that missed still hands over
 
+    def _mode_state(self) -> dict[str, np.ndarray]:
+        s = self.sim
+        return {
+            "height_m": s.qpos[:, 2],
+            "gravity_b": projected_gravity(s.qpos[:, 3:7]),
+            "lin_vel_w": s.qvel[:, 0:3],
+            "ang_vel_b": s.qvel[:, 3:6],
+            "foot_contact": self.foot_contact,
+        }
+
     def modes(self) -> np.ndarray:
         """Current stable mode of every environment, (n,) (values of ``Mode``)."""
-        s = self.sim
-        q = s.qpos[:, 3:7]
-        return classify_modes(
-            height_m=s.qpos[:, 2],
-            gravity_b=projected_gravity(q),
-            lin_vel_w=s.qvel[:, 0:3],
-            ang_vel_b=s.qvel[:, 3:6],
-            foot_contact=self.foot_contact,
-        )
+        return classify_modes(**self._mode_state())
+
+    def standing_conditions(self) -> dict[str, np.ndarray]:
+        """Which of the standing mode's conditions each environment meets now (``modes.standing_conditions``)."""
+        return standing_conditions(**self._mode_state())

@@ -114,6 +114,45 @@ class ModeThresholds:
     max_ang_speed_rad_s: float = 1.5
 
 
+STANDING_CONDITIONS = ("settled", "both_hind_feet_down", "front_feet_up", "nose_up", "high_enough")
+
+
+def standing_conditions(
+    height_m: np.ndarray,
+    gravity_b: np.ndarray,
+    lin_vel_w: np.ndarray,
+    ang_vel_b: np.ndarray,
+    foot_contact: np.ndarray,
+    th: ModeThresholds = ModeThresholds(),
+) -> dict[str, np.ndarray]:
+    """Each of the standing mode's conditions (``STANDING_CONDITIONS``), (n,) bool, by name
+    (arguments as ``classify_modes``).
+
+    The mode needs them all. ``upright_on_hind_feet`` drops ``settled`` and ``both_hind_feet_down``:
+    on two point feet the pitch is balanced by stepping, and a robot caught mid-step is still up.
+    """
+    xp = xp_of(height_m)
+    gz = gravity_b[:, 2]
+    return {
+        "settled": (xp.linalg.vector_norm(lin_vel_w, axis=1) < th.max_lin_speed_m_s)
+        & (xp.linalg.vector_norm(ang_vel_b, axis=1) < th.max_ang_speed_rad_s),
+        "both_hind_feet_down": foot_contact[:, 2:].all(axis=1),
+        "front_feet_up": ~foot_contact[:, :2].any(axis=1),
+        "nose_up": (xp.abs(gz) < th.gz_upright) & (gravity_b[:, 0] < -th.gx_nose_up),
+        "high_enough": height_m > th.min_height_frac * STANDING.height_m,
+    }
+
+
+def upright_on_hind_feet(conditions: dict[str, np.ndarray], foot_contact: np.ndarray) -> np.ndarray:
+    """Nose up and high on the hind feet with the front feet up, one hind foot at least down, (n,) bool."""
+    return (
+        conditions["front_feet_up"]
+        & conditions["nose_up"]
+        & conditions["high_enough"]
+        & foot_contact[:, 2:].any(axis=1)
+    )
+
+
 def classify_modes(
     height_m: np.ndarray,
     gravity_b: np.ndarray,
@@ -130,22 +169,14 @@ def classify_modes(
     and the robot settled; standing needs both hind feet down, front feet up.
     """
     xp = xp_of(height_m)
-    settled = (xp.linalg.vector_norm(lin_vel_w, axis=1) < th.max_lin_speed_m_s) & (
-        xp.linalg.vector_norm(ang_vel_b, axis=1) < th.max_ang_speed_rad_s
-    )
+    stand = standing_conditions(height_m, gravity_b, lin_vel_w, ang_vel_b, foot_contact, th)
+    settled = stand["settled"]
     four_feet = foot_contact.all(axis=1)
     gz = gravity_b[:, 2]
     out = xp.full(height_m.shape, int(Mode.NONE), dtype=xp.int64, device=device_of(height_m))
     regular = settled & four_feet & (gz < -th.gz_flat) & (height_m > th.min_height_frac * REGULAR.height_m)
     reversed_ = settled & four_feet & (gz > th.gz_flat) & (height_m > th.min_height_frac * REVERSED.height_m)
-    standing = (
-        settled
-        & foot_contact[:, 2:].all(axis=1)
-        & ~foot_contact[:, :2].any(axis=1)
-        & (xp.abs(gz) < th.gz_upright)
-        & (gravity_b[:, 0] < -th.gx_nose_up)
-        & (height_m > th.min_height_frac * STANDING.height_m)
-    )
+    standing = settled & stand["both_hind_feet_down"] & stand["front_feet_up"] & stand["nose_up"] & stand["high_enough"]
     out[regular] = int(Mode.REGULAR)
     out[reversed_] = int(Mode.REVERSED)
     out[standing] = int(Mode.STANDING)
