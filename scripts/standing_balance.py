@@ -2,7 +2,8 @@
 (`train_standing_balance`, 3 s) or over `standup` (12 s), which rollouts fall, when and which way,
 where the robot's CoM sits against its hind feet while it stays up (docs/training.md, runs
 S18-S19), and how its stance breaks up over the rollout's second half: unbroken spells in the
-standing mode, the steps out of it and which of the classifier's conditions they miss (runs S24).
+standing mode, the steps out of it and which of the classifier's conditions they miss (runs S24),
+and how the hind feet step while the robot is up on them (runs S26).
 
     python scripts/standing_balance.py CHECKPOINT [ROLLOUTS] [SEED] [SCENARIO]
     (default 200 rollouts, seed 3, train_standing_balance)
@@ -19,9 +20,10 @@ from pathlib import Path
 import numpy as np
 
 from gyf.controllers.handover import scenario_driver
+from gyf.robot.go1_constants import FOOT_RADIUS
 from gyf.sim.batch_sim import CONTROL_DT_S, SimCfg
-from gyf.tasks.fall_env import EnvCfg, FallEnv
-from gyf.tasks.modes import STANDING_CONDITIONS, Mode
+from gyf.tasks.fall_env import FOOT_CONTACT_THRESHOLD_N, EnvCfg, FallEnv
+from gyf.tasks.modes import STANDING_CONDITIONS, Mode, upright_on_hind_feet
 from gyf.tasks.observations import projected_gravity
 from gyf.tasks.scenarios import get_scenario
 from gyf.tasks.standing import FALLEN_HEIGHT_M, TIPPED_FORWARD_Z, UPRIGHT_FORWARD_Z
@@ -29,7 +31,10 @@ from gyf.tasks.standing import FALLEN_HEIGHT_M, TIPPED_FORWARD_Z, UPRIGHT_FORWAR
 
 def balance_log(checkpoint: Path, n: int, seed: int, scenario: str) -> dict[str, np.ndarray]:
     """Per control step (T, n): forward_z, g_z, trunk height, the CoM offset (m), horizontal speed,
-    mode, distance from the start, and each of the standing mode's conditions (``standing_conditions``)."""
+    mode, distance from the start, each of the standing mode's conditions (``standing_conditions``)
+    and ``upright_on_hind_feet``; and per control step and hind foot (T, n, 2), RR then RL: down
+    (the last substep's contact, as the classifier), down at any substep, clearance (m), and the
+    feet's offset from their midpoint along the back and across it (m)."""
     sc = get_scenario(scenario)
     env = FallEnv(sc, EnvCfg(SimCfg(num_envs=n)), seed=seed)
     ctrl = scenario_driver("standing", n, sc.handover, lambda: env.active, checkpoint=checkpoint)
@@ -48,10 +53,14 @@ def balance_log(checkpoint: Path, n: int, seed: int, scenario: str) -> dict[str,
         "mode",
         "travel_m",
         *STANDING_CONDITIONS,
+        "upright",
     )
     log = {k: np.zeros((env.horizon_steps, n)) for k in names}
+    for k in ("hind_down", "hind_down_any_substep", "hind_clearance_m", "hind_along_m", "hind_across_m"):
+        log[k] = np.zeros((env.horizon_steps, n, 2))
     for t in range(env.horizon_steps):
-        obs = env.step(ctrl.act(obs)).obs_history
+        step = env.step(ctrl.act(obs))
+        obs = step.obs_history
         g = projected_gravity(s.qpos[:, 3:7])
         back = xmat[:, s.trunk_id].reshape(n, 3, 3)[:, :2, 2]  # the trunk's z axis, on the ground
         back = back / np.linalg.norm(back, axis=1, keepdims=True)
@@ -60,8 +69,17 @@ def balance_log(checkpoint: Path, n: int, seed: int, scenario: str) -> dict[str,
         log["com_offset_m"][t] = (com * back).sum(axis=1)
         log["speed_m_s"][t] = np.linalg.norm(s.qvel[:, :2], axis=1)
         log["mode"][t] = env.modes()
-        for name, met in env.standing_conditions().items():
+        conditions = env.standing_conditions()
+        for name, met in conditions.items():
             log[name][t] = met
+        log["upright"][t] = upright_on_hind_feet(conditions, env.foot_contact)
+        force = np.linalg.norm(step.record.contact_w[:, :, hind], axis=-1)  # (n, S, 2)
+        log["hind_down"][t] = force[:, -1] > FOOT_CONTACT_THRESHOLD_N
+        log["hind_down_any_substep"][t] = (force > FOOT_CONTACT_THRESHOLD_N).any(axis=1)
+        log["hind_clearance_m"][t] = s.xpos[:, hind, 2] - FOOT_RADIUS
+        feet = s.xpos[:, hind, :2] - s.xpos[:, hind, :2].mean(axis=1, keepdims=True)  # (n, 2, 2)
+        log["hind_along_m"][t] = (feet * back[:, None]).sum(axis=-1)
+        log["hind_across_m"][t] = feet[..., 0] * back[:, None, 1] - feet[..., 1] * back[:, None, 0]
         log["travel_m"][t] = np.linalg.norm(s.qpos[:, :2] - start_xy, axis=1)
     return log
 
@@ -94,6 +112,49 @@ def stance_report(log: dict[str, np.ndarray]) -> None:
     if out.any():
         held = ", ".join(f"{name} {half[name][out].mean():.0%}" for name in STANDING_CONDITIONS)
         print(f"  while out of it, the conditions met: {held}")
+        feet, settled = half["both_hind_feet_down"][out] > 0, half["settled"][out] > 0
+        rest = np.logical_and.reduce([half[k][out] > 0 for k in ("front_feet_up", "nose_up", "high_enough")])
+        print(
+            f"  ... missed: only both_hind_feet_down {(rest & settled & ~feet).mean():.0%}, only settled"
+            f" {(rest & feet & ~settled).mean():.0%}, both {(rest & ~feet & ~settled).mean():.0%},"
+            f" front_feet_up, nose_up or high_enough {(~rest).mean():.0%}"
+        )
+    print(f"  upright on the hind feet (upright_on_hind_feet) {(half['upright'] > 0).mean():.1%} of the time")
+
+
+def feet_report(log: dict[str, np.ndarray]) -> None:
+    """How the hind feet step over the second half of the rollouts, while the robot is up (nose up
+    and high, front feet up; the hind feet free)."""
+    T = len(log["mode"])
+    up = np.logical_and.reduce([log[k][T // 2 :] > 0 for k in ("front_feet_up", "nose_up", "high_enough")])  # (T/2, n)
+    down = log["hind_down"][T // 2 :] > 0  # (T/2, n, 2)
+    if not up.any():
+        return
+    lifted = ~down & up[..., None]
+    print(f"  while up: a hind foot is in the air {lifted.sum() / (2 * up.sum()):.1%} of foot-steps", end="")
+    print(f", both at once {(~down.any(axis=-1))[up].mean():.1%} of the time")
+    clear = 1000 * log["hind_clearance_m"][T // 2 :][lifted]
+    touched = log["hind_down_any_substep"][T // 2 :][lifted] > 0
+    if clear.size:
+        q = ", ".join(f"{v:.1f}" for v in np.quantile(clear, [0.25, 0.5, 0.75]))
+        print(f"  ... a foot in the air clears the ground by {q} mm (quartiles); {touched.mean():.0%}", end="")
+        print(" of those steps it touched down at an earlier substep")
+        air = lifted.transpose(0, 2, 1).reshape(lifted.shape[0], -1)  # (T/2, 2n), each foot a column
+        length, _ = spells(air)
+        seconds = up.sum() * CONTROL_DT_S
+        print(
+            f"  ... spells in the air: median {np.median(length)} control steps, {length.size / (2 * seconds):.1f}",
+            end="",
+        )
+        print(" per foot per second up")
+    along = 100 * np.abs(log["hind_along_m"][T // 2 :, :, 0][up])
+    across = 100 * np.abs(log["hind_across_m"][T // 2 :, :, 0][up])
+    off = 100 * log["com_offset_m"][T // 2 :][up]
+    print(
+        f"  ... hind feet {2 * np.median(across):.1f} cm apart across the back, staggered {2 * np.median(along):.1f} cm",
+        end="",
+    )
+    print(f" along it (medians); CoM offset {np.quantile(off, 0.1):+.1f} / {np.quantile(off, 0.9):+.1f} cm (10-90 %)")
 
 
 def main(checkpoint: Path, n: int, seed: int, scenario: str) -> None:
@@ -123,6 +184,7 @@ def main(checkpoint: Path, n: int, seed: int, scenario: str) -> None:
         print(f"moving faster than 0.5 m/s {(log['speed_m_s'][:, up] > 0.5).mean():.0%}", end="")
         print(f", {log['travel_m'][-1, up].mean():.2f} m from the start at the end")
     stance_report(log)
+    feet_report(log)
 
 
 if __name__ == "__main__":
