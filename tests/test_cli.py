@@ -49,6 +49,7 @@ def run_cli(*args):
         ),
         (["train", "planner", "--collect.env.sim.nthread", "0"], "--collect.env.sim.nthread must be positive"),
         (["train", "transition", "--task.scenario", "moon"], "unknown scenario 'moon'"),
+        (["train", "transition", "--ppo.schedule", "linear"], "--ppo.schedule must be 'adaptive' or 'fixed'"),
         (["train", "transition", "--resume=/no/such.pt"], "checkpoint file '/no/such.pt' not found"),
         (["curves", "--progress", "/no/progress.csv"], "not found"),
     ],

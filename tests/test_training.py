@@ -73,6 +73,18 @@ def test_resume_continues_from_the_saved_iteration(trained, tmp_path):
     assert state["iter"] == 3
 
 
+def test_a_fixed_schedule_resumes_at_its_configured_rate(trained, tmp_path):
+    """The adaptive schedule's checkpoint carries the rate it ended at; a fixed one runs at the flag's."""
+    _, report = trained
+    ended_at = torch.load(report.checkpoint, weights_only=False)["optimizer_state_dict"]["param_groups"][0]["lr"]
+    fixed = replace(TINY.ppo, schedule="fixed", learning_rate=3.0e-6)
+    resumed = train(
+        replace(TINY, ppo=fixed, log_dir=tmp_path, resume=report.checkpoint, max_iterations=3), show_progress=False
+    )
+    lr = torch.load(resumed.checkpoint, weights_only=False)["optimizer_state_dict"]["param_groups"][0]["lr"]
+    assert ended_at != pytest.approx(3.0e-6) and lr == pytest.approx(3.0e-6)
+
+
 def test_a_resumed_run_reads_its_checkpoint_once(trained, tmp_path, monkeypatch):
     """The command line's defaults, the model check and the trainer share one read; a rewritten file is read again."""
     from gyf.training import checkpoints

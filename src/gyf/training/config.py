@@ -6,6 +6,7 @@ import json
 from dataclasses import asdict, dataclass, field, make_dataclass, replace
 from pathlib import Path
 
+from gyf.errors import ConfigError
 from gyf.files import sha256_file
 from gyf.tasks.registry import TASKS, TaskSpec
 from gyf.tasks.rl_task import TaskCfg
@@ -27,10 +28,15 @@ class PPOCfg:
     learning_rate: float = 1.0e-3
     max_grad_norm: float = 1.0
     schedule: str = "adaptive"
+    """"adaptive" (rsl-rl's KL-driven rate, floored at 1e-5) or "fixed" (``learning_rate`` throughout, also on resume)."""
     desired_kl: float = 0.01
     use_mixed_precision: bool = True
     """bf16 autocast in collection and update, where the CPU computes bf16 natively (AVX-512 BF16, AMX):
     ~4x faster than fp32 there. Elsewhere torch emulates bf16 ~80x slower, so fp32 runs (``effective_ppo``)."""
+
+    def __post_init__(self):
+        if self.schedule not in ("adaptive", "fixed"):
+            raise ConfigError(PPOCfg, "schedule", f"must be 'adaptive' or 'fixed', got {self.schedule!r}")
 
 
 @dataclass(frozen=True)

@@ -133,6 +133,10 @@ def train(cfg: TrainCfg, show_progress: bool = True) -> TrainReport:
     env, alg = build(cfg, seed_offset=start_it)
     if loaded is not None:
         alg.load(loaded, None, strict=True)
+        if cfg.ppo.schedule == "fixed":  # the configured rate, not the one the checkpoint's optimizer ended at
+            for group in alg.optimizer.param_groups:
+                group["lr"] = cfg.ppo.learning_rate
+            alg.learning_rate = cfg.ppo.learning_rate
     elif cfg.init_from is not None:
         init_weights(alg, Path(cfg.init_from), cfg.init_std, cfg.task.action_space)
     record = run_record(cfg)  # once: the model file's sha256 as the run began
