@@ -119,7 +119,9 @@ def stance_report(log: dict[str, np.ndarray]) -> None:
             f" {(rest & feet & ~settled).mean():.0%}, both {(rest & ~feet & ~settled).mean():.0%},"
             f" front_feet_up, nose_up or high_enough {(~rest).mean():.0%}"
         )
-    print(f"  upright on the hind feet (upright_on_hind_feet) {(half['upright'] > 0).mean():.1%} of the time")
+    upright = half["upright"] > 0
+    print(f"  upright on the hind feet (upright_on_hind_feet) {upright.mean():.1%} of the time;", end="")
+    print(f" {upright.all(axis=0).mean():.1%} of the rollouts all the time")
 
 
 def feet_report(log: dict[str, np.ndarray]) -> None:
