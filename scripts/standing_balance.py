@@ -28,11 +28,14 @@ from gyf.tasks.observations import projected_gravity
 from gyf.tasks.scenarios import get_scenario
 from gyf.tasks.standing import FALLEN_HEIGHT_M, TIPPED_FORWARD_Z, UPRIGHT_FORWARD_Z
 
+# The standing mode's conditions that say the robot is up, whatever its hind feet do.
+UP_CONDITIONS = ("front_feet_up", "nose_up", "high_enough")
+
 
 def balance_log(checkpoint: Path, n: int, seed: int, scenario: str) -> dict[str, np.ndarray]:
     """Per control step (T, n): forward_z, g_z, trunk height, the CoM offset (m), horizontal speed,
-    mode, distance from the start, each of the standing mode's conditions (``standing_conditions``)
-    and ``upright_on_hind_feet``; and per control step and hind foot (T, n, 2), RR then RL: down
+    mode, distance from the start, each of the standing mode's conditions (``standing_conditions``),
+    up (all of ``UP_CONDITIONS``) and ``upright_on_hind_feet``; and per control step and hind foot (T, n, 2), RR then RL: down
     (the last substep's contact, as the classifier), down at any substep, clearance (m), and the
     feet's offset from their midpoint along the back and across it (m)."""
     sc = get_scenario(scenario)
@@ -53,6 +56,7 @@ def balance_log(checkpoint: Path, n: int, seed: int, scenario: str) -> dict[str,
         "mode",
         "travel_m",
         *STANDING_CONDITIONS,
+        "up",
         "upright",
     )
     log = {k: np.zeros((env.horizon_steps, n)) for k in names}
@@ -72,9 +76,10 @@ def balance_log(checkpoint: Path, n: int, seed: int, scenario: str) -> dict[str,
         conditions = env.standing_conditions()
         for name, met in conditions.items():
             log[name][t] = met
+        log["up"][t] = np.logical_and.reduce([conditions[k] for k in UP_CONDITIONS])
         log["upright"][t] = upright_on_hind_feet(conditions, env.foot_contact)
+        log["hind_down"][t] = env.foot_contact[:, 2:]
         force = np.linalg.norm(step.record.contact_w[:, :, hind], axis=-1)  # (n, S, 2)
-        log["hind_down"][t] = force[:, -1] > FOOT_CONTACT_THRESHOLD_N
         log["hind_down_any_substep"][t] = (force > FOOT_CONTACT_THRESHOLD_N).any(axis=1)
         log["hind_clearance_m"][t] = s.xpos[:, hind, 2] - FOOT_RADIUS
         feet = s.xpos[:, hind, :2] - s.xpos[:, hind, :2].mean(axis=1, keepdims=True)  # (n, 2, 2)
@@ -113,7 +118,7 @@ def stance_report(log: dict[str, np.ndarray]) -> None:
         held = ", ".join(f"{name} {half[name][out].mean():.0%}" for name in STANDING_CONDITIONS)
         print(f"  while out of it, the conditions met: {held}")
         feet, settled = half["both_hind_feet_down"][out] > 0, half["settled"][out] > 0
-        rest = np.logical_and.reduce([half[k][out] > 0 for k in ("front_feet_up", "nose_up", "high_enough")])
+        rest = half["up"][out] > 0
         print(
             f"  ... missed: only both_hind_feet_down {(rest & settled & ~feet).mean():.0%}, only settled"
             f" {(rest & feet & ~settled).mean():.0%}, both {(rest & ~feet & ~settled).mean():.0%},"
@@ -128,15 +133,16 @@ def feet_report(log: dict[str, np.ndarray]) -> None:
     """How the hind feet step over the second half of the rollouts, while the robot is up (nose up
     and high, front feet up; the hind feet free)."""
     T = len(log["mode"])
-    up = np.logical_and.reduce([log[k][T // 2 :] > 0 for k in ("front_feet_up", "nose_up", "high_enough")])  # (T/2, n)
-    down = log["hind_down"][T // 2 :] > 0  # (T/2, n, 2)
+    half = {k: v[T // 2 :] for k, v in log.items()}
+    up = half["up"] > 0  # (T/2, n)
+    down = half["hind_down"] > 0  # (T/2, n, 2)
     if not up.any():
         return
     lifted = ~down & up[..., None]
     print(f"  while up: a hind foot is in the air {lifted.sum() / (2 * up.sum()):.1%} of foot-steps", end="")
     print(f", both at once {(~down.any(axis=-1))[up].mean():.1%} of the time")
-    clear = 1000 * log["hind_clearance_m"][T // 2 :][lifted]
-    touched = log["hind_down_any_substep"][T // 2 :][lifted] > 0
+    clear = 1000 * half["hind_clearance_m"][lifted]
+    touched = half["hind_down_any_substep"][lifted] > 0
     if clear.size:
         q = ", ".join(f"{v:.1f}" for v in np.quantile(clear, [0.25, 0.5, 0.75]))
         print(f"  ... a foot in the air clears the ground by {q} mm (quartiles); {touched.mean():.0%}", end="")
@@ -149,9 +155,9 @@ def feet_report(log: dict[str, np.ndarray]) -> None:
             end="",
         )
         print(" per foot per second up")
-    along = 100 * np.abs(log["hind_along_m"][T // 2 :, :, 0][up])
-    across = 100 * np.abs(log["hind_across_m"][T // 2 :, :, 0][up])
-    off = 100 * log["com_offset_m"][T // 2 :][up]
+    along = 100 * np.abs(half["hind_along_m"][..., 0][up])
+    across = 100 * np.abs(half["hind_across_m"][..., 0][up])
+    off = 100 * half["com_offset_m"][up]
     print(
         f"  ... hind feet {2 * np.median(across):.1f} cm apart across the back, staggered {2 * np.median(along):.1f} cm",
         end="",
