@@ -11,6 +11,7 @@ from gyf.tasks.rewards import (
     balance_com_speed,
     balance_front_feet_contact,
     balance_hind_feet_air,
+    balance_hind_feet_unloaded,
     code_standing_height,
     safety_base_acc,
     safety_base_jerk,
@@ -34,7 +35,7 @@ DT = 0.005
 
 
 def ctx(**kw):
-    n, S, nbody, B = 1, 2, 4, 2
+    n, S, nbody, B = 1, 2, 7, 2
     base = dict(
         q=REGULAR.q[None].copy(),
         height_m=np.array([REGULAR.height_m]),
@@ -44,6 +45,7 @@ def ctx(**kw):
         target_gravity_b=REGULAR.gravity_b[None].copy(),
         contact_w=np.zeros((n, S, nbody, 3)),
         non_foot_body_ids=np.array([1, 2]),
+        foot_body_ids=np.arange(3, 7),  # FR FL RR RL
         body_acc_w=np.tile([0.0, 0.0, 9.81], (n, S, B, 1)),  # at rest: accelerometers read +g
         body_mass_kg=np.array([[5.0, 1.0]]),
         prev_net_force_z=np.zeros((n, B)),
@@ -153,6 +155,17 @@ def test_balance_terms_on_a_hopping_wobbling_robot():
     assert balance_angular_velocity(c)[0] == pytest.approx(5.0)
     still = ctx(foot_contact=np.array([[False, False, True, True]]))
     assert (balance_front_feet_contact(still)[0], balance_hind_feet_air(still)[0]) == (0.0, 0.0)
+
+
+def test_hind_feet_unloaded_counts_every_substep():
+    # Four substeps: RR carries 60 N, then bounces (0.5 N, at most the 1 N contact threshold) and lands
+    # again at the last, which the last-substep count sees as down; RL is up at every substep but the first.
+    contact = np.zeros((1, 4, 7, 3))
+    contact[0, :, 5, 2] = [60.0, 0.5, 0.0, 60.0]
+    contact[0, 0, 6, 2] = 60.0
+    contact[0, :, 3:5, 2] = 80.0  # the front feet's load is not counted
+    c = ctx(contact_w=contact)
+    assert balance_hind_feet_unloaded(c)[0] == pytest.approx((2 + 3) / 4)
 
 
 def test_standing_orientation_and_height_rewards():

@@ -15,6 +15,7 @@ import numpy as np
 from gyf.robot import go1_constants as c
 from gyf.sim.arrays import const, vec_norm, xp_of
 from gyf.sim.physics import GRAVITY_W, jerk_magnitude, kinematic_acc
+from gyf.tasks.observations import FOOT_CONTACT_THRESHOLD_N
 
 
 @dataclass
@@ -24,6 +25,7 @@ class RewardContext:
     q (n, 12), height_m (n,), gravity_b (n, 3): state after the step.
     target_q (n, 12), target_height_m (n,), target_gravity_b (n, 3): the target mode's nominal state.
     contact_w (n, S, nbody, 3): contact force on every body at each substep.
+    non_foot_body_ids (B,), foot_body_ids (4,): body ids into contact_w's third axis (feet FR FL RR RL).
     body_acc_w (n, S, B, 3): accelerometer readings (a - g) of the B sensed (non-foot) bodies.
     body_mass_kg (n, B), prev_net_force_z (n, B): masses and last substep's vertical net force.
     prev_base_acc_w (n, 3): the trunk's kinematic acceleration at the last substep before this
@@ -52,6 +54,7 @@ class RewardContext:
     target_gravity_b: np.ndarray
     contact_w: np.ndarray
     non_foot_body_ids: np.ndarray
+    foot_body_ids: np.ndarray
     body_acc_w: np.ndarray
     body_mass_kg: np.ndarray
     prev_net_force_z: np.ndarray
@@ -238,6 +241,14 @@ def balance_hind_feet_air(ctx: RewardContext) -> np.ndarray:
     return 2.0 - xp_of(ctx.height_m).astype(ctx.foot_contact[:, 2:].sum(axis=-1), ctx.height_m.dtype)
 
 
+def balance_hind_feet_unloaded(ctx: RewardContext) -> np.ndarray:
+    """Number of hind feet off the ground (0-2), averaged over the step's substeps: ``balance_hind_feet_air``
+    for the millimetre bounces that land again within the 20 ms, which a check on the last substep misses."""
+    load = vec_norm(ctx.contact_w[:, :, ctx.foot_body_ids[2:]])  # (n, S, 2) RR, RL
+    xp = xp_of(load)
+    return xp.astype(load <= FOOT_CONTACT_THRESHOLD_N, load.dtype).sum(axis=-1).mean(axis=-1)
+
+
 def balance_com_speed(ctx: RewardContext) -> np.ndarray:
     """|v_xy|² of the robot's CoM over the step (m²/s²): walking about instead of standing in place."""
     return (ctx.com_vel_w[:, :2] ** 2).sum(axis=-1)
@@ -357,6 +368,7 @@ TERMS = {
         balance_angular_velocity,
         balance_front_feet_contact,
         balance_hind_feet_air,
+        balance_hind_feet_unloaded,
         balance_com_speed,
         balance_capture_point,
         code_orientation,

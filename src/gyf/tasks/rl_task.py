@@ -184,6 +184,7 @@ class RLTask:
             target_gravity_b=self._nominal_g[target],
             contact_w=rec.contact_w,
             non_foot_body_ids=sim.non_foot_body_ids,
+            foot_body_ids=sim.foot_body_ids,
             body_acc_w=acc,
             body_mass_kg=body_mass,
             prev_net_force_z=prev,

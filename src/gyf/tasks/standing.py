@@ -56,6 +56,7 @@ class StandingRewardScales:
     balance_angular_velocity: float = -0.005
     balance_front_feet_contact: float = -0.1
     balance_hind_feet_air: float = -0.05
+    balance_hind_feet_unloaded: float = 0.0  # off by default: the same count over every substep
     balance_com_speed: float = 0.0  # off by default: A/B run S24v
     balance_capture_point: float = 0.0  # off by default: A/B run S18c
     smooth_torque: float = -1.0e-4
