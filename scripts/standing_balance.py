@@ -22,14 +22,11 @@ import numpy as np
 from gyf.controllers.handover import scenario_driver
 from gyf.robot.go1_constants import FOOT_RADIUS
 from gyf.sim.batch_sim import CONTROL_DT_S, SimCfg
-from gyf.tasks.fall_env import FOOT_CONTACT_THRESHOLD_N, EnvCfg, FallEnv
-from gyf.tasks.modes import STANDING_CONDITIONS, Mode, upright_on_hind_feet
-from gyf.tasks.observations import projected_gravity
+from gyf.tasks.fall_env import EnvCfg, FallEnv
+from gyf.tasks.modes import STANDING_CONDITIONS, UP_CONDITIONS, Mode, upright_on_hind_feet
+from gyf.tasks.observations import foot_down, projected_gravity
 from gyf.tasks.scenarios import get_scenario
 from gyf.tasks.standing import FALLEN_HEIGHT_M, TIPPED_FORWARD_Z, UPRIGHT_FORWARD_Z
-
-# The standing mode's conditions that say the robot is up, whatever its hind feet do.
-UP_CONDITIONS = ("front_feet_up", "nose_up", "high_enough")
 
 
 def balance_log(checkpoint: Path, n: int, seed: int, scenario: str) -> dict[str, np.ndarray]:
@@ -79,8 +76,7 @@ def balance_log(checkpoint: Path, n: int, seed: int, scenario: str) -> dict[str,
         log["up"][t] = np.logical_and.reduce([conditions[k] for k in UP_CONDITIONS])
         log["upright"][t] = upright_on_hind_feet(conditions, env.foot_contact)
         log["hind_down"][t] = env.foot_contact[:, 2:]
-        force = np.linalg.norm(step.record.contact_w[:, :, hind], axis=-1)  # (n, S, 2)
-        log["hind_down_any_substep"][t] = (force > FOOT_CONTACT_THRESHOLD_N).any(axis=1)
+        log["hind_down_any_substep"][t] = foot_down(step.record.contact_w[:, :, hind]).any(axis=1)  # (n, 2)
         log["hind_clearance_m"][t] = s.xpos[:, hind, 2] - FOOT_RADIUS
         feet = s.xpos[:, hind, :2] - s.xpos[:, hind, :2].mean(axis=1, keepdims=True)  # (n, 2, 2)
         log["hind_along_m"][t] = (feet * back[:, None]).sum(axis=-1)

@@ -18,11 +18,11 @@ from gyf.tasks.kinematics import Kinematics
 from gyf.tasks.modes import classify_modes, standing_conditions
 from gyf.tasks.observations import (
     ANG_VEL,
-    FOOT_CONTACT_THRESHOLD_N,
     GRAVITY,
     NoiseCfg,
     ObsHistory,
     add_noise,
+    foot_down,
     observation,
     projected_gravity,
 )
@@ -145,7 +145,7 @@ class FallEnv:
             due = xp.nonzero(self.step_count == self.disturbance_step)[0]
             if due.shape[0]:
                 self._disturb(due)
-        self.foot_contact = vec_norm(rec.contact_w[:, -1, self.sim.foot_body_ids]) > FOOT_CONTACT_THRESHOLD_N
+        self.foot_contact = foot_down(rec.contact_w[:, -1, self.sim.foot_body_ids])
         if self.sim.has_ball:
             self._update_ball(rec)
         started = self.active & (self.handover_step < 0)

@@ -9,6 +9,8 @@ how each pose was chosen.
 
 from __future__ import annotations
 
+import functools
+import operator
 from dataclasses import dataclass
 from enum import IntEnum
 
@@ -115,6 +117,8 @@ class ModeThresholds:
 
 
 STANDING_CONDITIONS = ("settled", "both_hind_feet_down", "front_feet_up", "nose_up", "high_enough")
+# Those that say the robot is up on its hind legs, whatever its hind feet do.
+UP_CONDITIONS = ("front_feet_up", "nose_up", "high_enough")
 
 
 def standing_conditions(
@@ -145,12 +149,8 @@ def standing_conditions(
 
 def upright_on_hind_feet(conditions: dict[str, np.ndarray], foot_contact: np.ndarray) -> np.ndarray:
     """Nose up and high on the hind feet with the front feet up, one hind foot at least down, (n,) bool."""
-    return (
-        conditions["front_feet_up"]
-        & conditions["nose_up"]
-        & conditions["high_enough"]
-        & foot_contact[:, 2:].any(axis=1)
-    )
+    up = functools.reduce(operator.and_, (conditions[k] for k in UP_CONDITIONS))
+    return up & foot_contact[:, 2:].any(axis=1)
 
 
 def classify_modes(

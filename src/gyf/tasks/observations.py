@@ -8,13 +8,19 @@ from dataclasses import dataclass
 import numpy as np
 
 from gyf.errors import ConfigError
-from gyf.sim.arrays import const, copy, device_of, xp_of, zeros_like_ns
+from gyf.sim.arrays import const, copy, device_of, vec_norm, xp_of, zeros_like_ns
 from gyf.sim.batch_sim import CONTROL_DT_S
 
 OBS_DIM = 46
 HISTORY = 3
 OBS_HISTORY_DIM = OBS_DIM * HISTORY  # 138
 FOOT_CONTACT_THRESHOLD_N = 1.0
+
+
+def foot_down(force_w: np.ndarray) -> np.ndarray:
+    """(..., 3) contact forces on feet -> (...) bool: the foot carries more than FOOT_CONTACT_THRESHOLD_N."""
+    return vec_norm(force_w) > FOOT_CONTACT_THRESHOLD_N
+
 
 # Slices of o_k.
 ANG_VEL = slice(0, 3)

@@ -15,7 +15,7 @@ import numpy as np
 from gyf.robot import go1_constants as c
 from gyf.sim.arrays import const, vec_norm, xp_of
 from gyf.sim.physics import GRAVITY_W, jerk_magnitude, kinematic_acc
-from gyf.tasks.observations import FOOT_CONTACT_THRESHOLD_N
+from gyf.tasks.observations import foot_down
 
 
 @dataclass
@@ -244,9 +244,8 @@ def balance_hind_feet_air(ctx: RewardContext) -> np.ndarray:
 def balance_hind_feet_unloaded(ctx: RewardContext) -> np.ndarray:
     """Number of hind feet off the ground (0-2), averaged over the step's substeps: ``balance_hind_feet_air``
     for the millimetre bounces that land again within the 20 ms, which a check on the last substep misses."""
-    load = vec_norm(ctx.contact_w[:, :, ctx.foot_body_ids[2:]])  # (n, S, 2) RR, RL
-    xp = xp_of(load)
-    return xp.astype(load <= FOOT_CONTACT_THRESHOLD_N, load.dtype).sum(axis=-1).mean(axis=-1)
+    down = foot_down(ctx.contact_w[:, :, ctx.foot_body_ids[2:]])  # (n, S, 2) RR, RL
+    return 2.0 - xp_of(ctx.height_m).astype(down, ctx.height_m.dtype).sum(axis=-1).mean(axis=-1)
 
 
 def balance_com_speed(ctx: RewardContext) -> np.ndarray:
