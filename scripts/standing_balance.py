@@ -3,7 +3,8 @@
 where the robot's CoM sits against its hind feet while it stays up (docs/training.md, runs
 S18-S19), and how its stance breaks up over the rollout's second half: unbroken spells in the
 standing mode, the steps out of it and which of the classifier's conditions they miss (runs S24),
-and how the hind feet step while the robot is up on them (runs S26).
+and how the hind feet step while the robot is up on them (runs S26); the time in the mode second by
+second (runs S28).
 
     python scripts/standing_balance.py CHECKPOINT [ROLLOUTS] [SEED] [SCENARIO]
     (default 200 rollouts, seed 3, train_standing_balance)
@@ -23,7 +24,7 @@ from gyf.controllers.handover import scenario_driver
 from gyf.robot.go1_constants import FOOT_RADIUS
 from gyf.sim.batch_sim import CONTROL_DT_S, SimCfg
 from gyf.tasks.fall_env import EnvCfg, FallEnv
-from gyf.tasks.modes import STANDING_CONDITIONS, UP_CONDITIONS, Mode, upright_on_hind_feet
+from gyf.tasks.modes import STANDING_CONDITIONS, UP_CONDITIONS, Mode, ModeThresholds, upright_on_hind_feet
 from gyf.tasks.observations import foot_down, projected_gravity
 from gyf.tasks.scenarios import get_scenario
 from gyf.tasks.standing import FALLEN_HEIGHT_M, TIPPED_FORWARD_Z, UPRIGHT_FORWARD_Z
@@ -95,6 +96,9 @@ def spells(flags: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def stance_report(log: dict[str, np.ndarray]) -> None:
     """How the stance breaks up over the second half of the rollouts."""
     T = len(log["mode"])
+    per_s = int(round(1.0 / CONTROL_DT_S))
+    by_second = (log["mode"][: T // per_s * per_s] == Mode.STANDING).reshape(T // per_s, per_s, -1).mean(axis=(1, 2))
+    print(f"in the standing mode, second by second: {' '.join(f'{v:.0%}' for v in by_second)}")
     half = {k: v[T // 2 :] for k, v in log.items()}
     up = half["mode"] == Mode.STANDING  # (T/2, n)
     length, col = spells(up)
@@ -120,6 +124,13 @@ def stance_report(log: dict[str, np.ndarray]) -> None:
             f" {(rest & feet & ~settled).mean():.0%}, both {(rest & ~feet & ~settled).mean():.0%},"
             f" front_feet_up, nose_up or high_enough {(~rest).mean():.0%}"
         )
+        unsettled = rest & ~settled
+        if unsettled.any():
+            limit = ModeThresholds().max_lin_speed_m_s
+            fast = half["speed_m_s"][out][unsettled] > limit
+            print(
+                f"  ... of the up steps out of it unsettled, {fast.mean():.0%} move faster than {limit} m/s across the ground"
+            )
     upright = half["upright"] > 0
     print(f"  upright on the hind feet (upright_on_hind_feet) {upright.mean():.1%} of the time;", end="")
     print(f" {upright.all(axis=0).mean():.1%} of the rollouts all the time")
