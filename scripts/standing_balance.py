@@ -23,21 +23,23 @@ import numpy as np
 from gyf.controllers.handover import scenario_driver
 from gyf.robot.go1_constants import FOOT_RADIUS
 from gyf.sim.batch_sim import CONTROL_DT_S, SimCfg
+from gyf.sim.randomization import RandomizationCfg
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.modes import STANDING_CONDITIONS, UP_CONDITIONS, Mode, ModeThresholds, upright_on_hind_feet
-from gyf.tasks.observations import foot_down, projected_gravity
+from gyf.tasks.observations import NoiseCfg, foot_down, projected_gravity
 from gyf.tasks.scenarios import get_scenario
 from gyf.tasks.standing import FALLEN_HEIGHT_M, TIPPED_FORWARD_Z, UPRIGHT_FORWARD_Z
 
 
-def balance_log(checkpoint: Path, n: int, seed: int, scenario: str) -> dict[str, np.ndarray]:
+def balance_log(checkpoint: Path, n: int, seed: int, scenario: str, quiet: bool = False) -> dict[str, np.ndarray]:
     """Per control step (T, n): forward_z, g_z, trunk height, the CoM offset (m), horizontal speed,
     mode, distance from the start, each of the standing mode's conditions (``standing_conditions``),
     up (all of ``UP_CONDITIONS``) and ``upright_on_hind_feet``; and per control step and hind foot (T, n, 2), RR then RL: down
     (the last substep's contact, as the classifier), down at any substep, clearance (m), and the
     feet's offset from their midpoint along the back and across it (m)."""
     sc = get_scenario(scenario)
-    env = FallEnv(sc, EnvCfg(SimCfg(num_envs=n)), seed=seed)
+    env_cfg = EnvCfg(SimCfg(num_envs=n), NoiseCfg(enabled=not quiet), RandomizationCfg(enabled=not quiet))
+    env = FallEnv(sc, env_cfg, seed=seed)
     ctrl = scenario_driver("standing", n, sc.handover, lambda: env.active, checkpoint=checkpoint)
     obs = env.reset()
     ctrl.reset(np.arange(n))
@@ -172,8 +174,8 @@ def feet_report(log: dict[str, np.ndarray]) -> None:
     print(f" along it (medians); CoM offset {np.quantile(off, 0.1):+.1f} / {np.quantile(off, 0.9):+.1f} cm (10-90 %)")
 
 
-def main(checkpoint: Path, n: int, seed: int, scenario: str) -> None:
-    log = balance_log(checkpoint, n, seed, scenario)
+def main(checkpoint: Path, n: int, seed: int, scenario: str, quiet: bool) -> None:
+    log = balance_log(checkpoint, n, seed, scenario, quiet)
     T = len(log["mode"])
     # As the standing task ends its episodes: falls count once the robot has been upright.
     was_upright = np.maximum.accumulate(log["forward_z"] > UPRIGHT_FORWARD_Z, axis=0)
@@ -182,7 +184,7 @@ def main(checkpoint: Path, n: int, seed: int, scenario: str) -> None:
     t_fall = np.where(fell, fell_at.argmax(axis=0), T)
     up, down = ~fell, np.nonzero(fell)[0]
     end = log["mode"][-1]
-    print(f"{n} rollouts of {T * CONTROL_DT_S:.0f} s of {scenario}, seed {seed}")
+    print(f"{n} rollouts of {T * CONTROL_DT_S:.0f} s of {scenario}, seed {seed}{', quiet' if quiet else ''}")
     print(f"  end standing: {(end == Mode.STANDING).mean():.1%}; fallen: {fell.mean():.1%}", end="")
     if down.size:
         backwards = (log["g_z"][t_fall[down], down] > 0).mean()
@@ -203,7 +205,7 @@ def main(checkpoint: Path, n: int, seed: int, scenario: str) -> None:
 
 
 if __name__ == "__main__":
-    if len(sys.argv) < 2:
-        sys.exit("usage: python scripts/standing_balance.py CHECKPOINT [ROLLOUTS] [SEED] [SCENARIO]")
-    args = sys.argv[1:] + [None] * 3
-    main(Path(args[0]), int(args[1] or 200), int(args[2] or 3), args[3] or "train_standing_balance")
+    if len(sys.argv) < 2 or sys.argv[5:] not in ([], ["quiet"]):
+        sys.exit("usage: python scripts/standing_balance.py CHECKPOINT [ROLLOUTS] [SEED] [SCENARIO] [quiet]")
+    args = sys.argv[1:] + [None] * 4
+    main(Path(args[0]), int(args[1] or 200), int(args[2] or 3), args[3] or "train_standing_balance", args[4] == "quiet")
