@@ -4,7 +4,8 @@ where the robot's CoM sits against its hind feet while it stays up (docs/trainin
 S18-S19), and how its stance breaks up over the rollout's second half: unbroken spells in the
 standing mode, the steps out of it and which of the classifier's conditions they miss (runs S24),
 and how the hind feet step while the robot is up on them (runs S26); the time in the mode second by
-second (runs S28).
+second (runs S28); and how the share of successful rollouts reads under other verdicts than the
+last step's standing mode (runs S29).
 
     python scripts/standing_balance.py CHECKPOINT [ROLLOUTS] [SEED] [SCENARIO]
     (default 200 rollouts, seed 3, train_standing_balance)
@@ -21,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from gyf.controllers.handover import scenario_driver
+from gyf.evaluation.runner import STANDUP_WITHIN_S
 from gyf.robot.go1_constants import FOOT_RADIUS
 from gyf.sim.batch_sim import CONTROL_DT_S, SimCfg
 from gyf.sim.randomization import RandomizationCfg
@@ -174,6 +176,31 @@ def feet_report(log: dict[str, np.ndarray]) -> None:
     print(f" along it (medians); CoM offset {np.quantile(off, 0.1):+.1f} / {np.quantile(off, 0.9):+.1f} cm (10-90 %)")
 
 
+def verdicts_report(log: dict[str, np.ndarray]) -> None:
+    """The share of rollouts standing by 2 s (as ``gyf eval``'s standing success) that also pass
+    each of several verdicts on the rollout's end: the standing mode at the last step (the
+    definition), both hind feet down at any substep of it instead of its last, the mode at some step
+    of a final window, up on the hind feet at the last step or through the last second."""
+    per_s = int(round(1.0 / CONTROL_DT_S))
+    standing = log["mode"] == Mode.STANDING  # (T, n)
+    stood = standing[: int(round(STANDUP_WITHIN_S * per_s))].any(axis=0)
+    others = np.logical_and.reduce([log[k][-1] > 0 for k in STANDING_CONDITIONS if k != "both_hind_feet_down"])
+    verdicts = {
+        "standing mode at the last step (as defined)": standing[-1],
+        "... both hind feet down at any substep of the last step": others
+        & (log["hind_down_any_substep"][-1] > 0).all(axis=-1),
+    }
+    for window_s in (0.06, 0.1, 0.2, 0.5):
+        verdicts[f"... the mode at some step of the last {window_s} s"] = standing[-int(round(window_s * per_s)) :].any(
+            axis=0
+        )
+    verdicts["up on the hind feet at the last step (upright_on_hind_feet)"] = log["upright"][-1] > 0
+    verdicts["... at every step of the last 1 s"] = (log["upright"][-per_s:] > 0).all(axis=0)
+    print(f"  standing by {STANDUP_WITHIN_S:.0f} s and then, at the end:")
+    for name, passed in verdicts.items():
+        print(f"    {name}: {(stood & passed).mean():.1%}")
+
+
 def main(checkpoint: Path, n: int, seed: int, scenario: str, quiet: bool) -> None:
     log = balance_log(checkpoint, n, seed, scenario, quiet)
     T = len(log["mode"])
@@ -202,6 +229,7 @@ def main(checkpoint: Path, n: int, seed: int, scenario: str, quiet: bool) -> Non
         print(f", {log['travel_m'][-1, up].mean():.2f} m from the start at the end")
     stance_report(log)
     feet_report(log)
+    verdicts_report(log)
 
 
 if __name__ == "__main__":
