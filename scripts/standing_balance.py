@@ -7,8 +7,9 @@ and how the hind feet step while the robot is up on them (runs S26); the time in
 second (runs S28); and how the share of successful rollouts reads under other verdicts than the
 last step's standing mode (runs S29).
 
-    python scripts/standing_balance.py CHECKPOINT [ROLLOUTS] [SEED] [SCENARIO]
-    (default 200 rollouts, seed 3, train_standing_balance)
+    python scripts/standing_balance.py CHECKPOINT [ROLLOUTS] [SEED] [SCENARIO] [quiet]
+    (default 200 rollouts, seed 3, train_standing_balance; quiet: no observation noise and no
+    domain randomization)
 
 A rollout has fallen once, after being upright (f_z > 0.9), the trunk's forward axis tips below
 f_z = 0.5 or the trunk drops below 0.16 m (the standing task's terminations). The CoM offset is
@@ -31,6 +32,8 @@ from gyf.tasks.modes import STANDING_CONDITIONS, UP_CONDITIONS, Mode, ModeThresh
 from gyf.tasks.observations import NoiseCfg, foot_down, projected_gravity
 from gyf.tasks.scenarios import get_scenario
 from gyf.tasks.standing import FALLEN_HEIGHT_M, TIPPED_FORWARD_Z, UPRIGHT_FORWARD_Z
+
+STEPS_PER_S = int(round(1.0 / CONTROL_DT_S))
 
 
 def balance_log(checkpoint: Path, n: int, seed: int, scenario: str, quiet: bool = False) -> dict[str, np.ndarray]:
@@ -100,8 +103,9 @@ def spells(flags: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def stance_report(log: dict[str, np.ndarray]) -> None:
     """How the stance breaks up over the second half of the rollouts."""
     T = len(log["mode"])
-    per_s = int(round(1.0 / CONTROL_DT_S))
-    by_second = (log["mode"][: T // per_s * per_s] == Mode.STANDING).reshape(T // per_s, per_s, -1).mean(axis=(1, 2))
+    whole = T // STEPS_PER_S  # whole seconds
+    in_mode = log["mode"][: whole * STEPS_PER_S] == Mode.STANDING
+    by_second = in_mode.reshape(whole, STEPS_PER_S, -1).mean(axis=(1, 2))
     print(f"in the standing mode, second by second: {' '.join(f'{v:.0%}' for v in by_second)}")
     half = {k: v[T // 2 :] for k, v in log.items()}
     up = half["mode"] == Mode.STANDING  # (T/2, n)
@@ -181,9 +185,8 @@ def verdicts_report(log: dict[str, np.ndarray]) -> None:
     each of several verdicts on the rollout's end: the standing mode at the last step (the
     definition), both hind feet down at any substep of it instead of its last, the mode at some step
     of a final window, up on the hind feet at the last step or through the last second."""
-    per_s = int(round(1.0 / CONTROL_DT_S))
     standing = log["mode"] == Mode.STANDING  # (T, n)
-    stood = standing[: int(round(STANDUP_WITHIN_S * per_s))].any(axis=0)
+    stood = standing[: int(round(STANDUP_WITHIN_S * STEPS_PER_S))].any(axis=0)
     others = np.logical_and.reduce([log[k][-1] > 0 for k in STANDING_CONDITIONS if k != "both_hind_feet_down"])
     verdicts = {
         "standing mode at the last step (as defined)": standing[-1],
@@ -191,11 +194,11 @@ def verdicts_report(log: dict[str, np.ndarray]) -> None:
         & (log["hind_down_any_substep"][-1] > 0).all(axis=-1),
     }
     for window_s in (0.06, 0.1, 0.2, 0.5):
-        verdicts[f"... the mode at some step of the last {window_s} s"] = standing[-int(round(window_s * per_s)) :].any(
-            axis=0
-        )
+        verdicts[f"... the mode at some step of the last {window_s} s"] = standing[
+            -int(round(window_s * STEPS_PER_S)) :
+        ].any(axis=0)
     verdicts["up on the hind feet at the last step (upright_on_hind_feet)"] = log["upright"][-1] > 0
-    verdicts["... at every step of the last 1 s"] = (log["upright"][-per_s:] > 0).all(axis=0)
+    verdicts["... at every step of the last 1 s"] = (log["upright"][-STEPS_PER_S:] > 0).all(axis=0)
     print(f"  standing by {STANDUP_WITHIN_S:.0f} s and then, at the end:")
     for name, passed in verdicts.items():
         print(f"    {name}: {(stood & passed).mean():.1%}")
