@@ -22,8 +22,8 @@ def peak_steps(controller: str, n: int, seed: int) -> tuple[np.ndarray, np.ndarr
     """Steps from the handover to each rollout's peak jerk and peak acceleration, (n,) each, as the
     evaluation's ``SafetyPeaks`` finds them."""
     sc = get_scenario("ball")
-    env = FallEnv(sc, EnvCfg(SimCfg(num_envs=n)), seed=seed)
     ctrl = scenario_driver(controller, n, sc.handover, lambda: env.active)
+    env = FallEnv(sc, EnvCfg(SimCfg(num_envs=n)).reading(ctrl.history_steps), seed=seed)
     obs = env.reset()
     ctrl.reset(np.arange(n))
     safety = SafetyPeaks(n)

@@ -44,8 +44,8 @@ def balance_log(checkpoint: Path, n: int, seed: int, scenario: str, quiet: bool 
     feet's offset from their midpoint along the back and across it (m)."""
     sc = get_scenario(scenario)
     env_cfg = EnvCfg(SimCfg(num_envs=n), NoiseCfg(enabled=not quiet), RandomizationCfg(enabled=not quiet))
-    env = FallEnv(sc, env_cfg, seed=seed)
     ctrl = scenario_driver("standing", n, sc.handover, lambda: env.active, checkpoint=checkpoint)
+    env = FallEnv(sc, env_cfg.reading(ctrl.history_steps), seed=seed)
     obs = env.reset()
     ctrl.reset(np.arange(n))
     s = env.sim

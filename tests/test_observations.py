@@ -1,5 +1,8 @@
 import numpy as np
+import pytest
 
+from gyf.errors import ConfigError, UserError
+from gyf.tasks.fall_env import EnvCfg
 from gyf.tasks.modes import REGULAR, REVERSED, STANDING
 from gyf.tasks.observations import (
     OBS_DIM,
@@ -7,6 +10,7 @@ from gyf.tasks.observations import (
     NoiseCfg,
     ObsHistory,
     add_noise,
+    history_tail,
     observation,
     projected_gravity,
 )
@@ -44,6 +48,21 @@ def test_history_is_oldest_first_and_138_wide():
     np.testing.assert_allclose(out[:, :46], 0.0)
     np.testing.assert_allclose(out[:, 46:92], 1.0)
     np.testing.assert_allclose(out[:, 92:], 2.0)
+
+
+def test_a_longer_history_ends_with_the_papers_three_steps():
+    h = ObsHistory(2, steps=5)
+    h.reset(np.arange(2), np.zeros((2, OBS_DIM)))
+    for k in range(1, 5):
+        out = h.push(np.full((2, OBS_DIM), float(k)))
+    assert out.shape == (2, 230)
+    np.testing.assert_allclose(out[:, ::OBS_DIM], [[0, 1, 2, 3, 4]] * 2)
+    np.testing.assert_allclose(history_tail(out, OBS_HISTORY_DIM)[:, ::OBS_DIM], [[2, 3, 4]] * 2)
+    with pytest.raises(UserError, match="keeps 5 observation steps, a consumer reads 6"):
+        history_tail(out, 6 * OBS_DIM)
+    assert EnvCfg().reading(2).obs_history_steps == 3 and EnvCfg().reading(8).obs_history_steps == 8
+    with pytest.raises(ConfigError, match="obs_history_steps must lie in"):
+        EnvCfg(obs_history_steps=2)
 
 
 def test_noise_is_bounded_and_spares_contacts_and_actions():

@@ -12,8 +12,9 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from gyf.controllers.policy import load_actor
-from gyf.errors import PolicyLoadError
+from gyf.controllers.policy import PolicyController, load_actor
+from gyf.errors import PolicyLoadError, UserError
+from gyf.evaluation.runner import run_rollouts
 from gyf.files import sha256_file
 from gyf.policy_store import shipped_policy_path
 from gyf.robot import go1_constants as c
@@ -37,6 +38,7 @@ from gyf.tasks.scenarios import get_scenario
 from gyf.tasks.standing import StandingRewardScales, StandingTask, StandingTaskCfg
 from gyf.tasks.starts import sample_near_standing
 from gyf.tasks.transition import TransitionTask, TransitionTaskCfg
+from gyf.training.checkpoints import widen_history
 from gyf.training.config import TRAIN_CFGS, PPOCfg, TrainCfg, effective_ppo
 from gyf.training.trainer import build, init_weights, train
 from gyf_cli import run_gyf
@@ -489,3 +491,54 @@ def test_standing_episode_ends_when_a_nose_up_robot_kneels(limit_n, ends):
     assert task.step_ground_contact_n[0] == 0.0 and not step.done[0]
     assert task.step_ground_contact_n[1] > 30.0
     assert step.done[1] == ends
+
+
+def test_a_run_resumed_on_a_longer_history_starts_as_its_checkpoint(trained, tmp_path):
+    """Five steps of history from a 3-step checkpoint: the older steps' weights start at zero, so actor
+    and critic give the checkpoint's outputs; their normalizer statistics are the oldest step's."""
+    _, report = trained
+    source = torch.load(report.checkpoint, weights_only=False)
+    cfg = replace(
+        TINY,
+        task=replace(TINY.task, env=replace(TINY.task.env, obs_history_steps=5)),
+        log_dir=tmp_path,
+        resume=report.checkpoint,
+        max_iterations=3,
+    )
+    wide = widen_history(source, 5 * 46)
+    env, alg = build(cfg)
+    assert env.task.num_obs == 230
+    alg.load(wide, {"actor": True, "critic": True}, strict=True)
+    _, old = build(TINY)
+    old.load(source, {"actor": True, "critic": True}, strict=True)
+    x, priv = torch.randn(4, 230), torch.randn(4, 16)
+    new_obs = TensorDict({"policy": x, "privileged": priv}, batch_size=[4])
+    old_obs = TensorDict({"policy": x[:, 92:], "privileged": priv}, batch_size=[4])
+    with torch.no_grad():
+        torch.testing.assert_close(alg.actor(new_obs), old.actor(old_obs))
+        torch.testing.assert_close(alg.critic(new_obs), old.critic(old_obs))
+    mean = wide["actor_state_dict"]["obs_normalizer._mean"]
+    torch.testing.assert_close(mean[:, 46:92], source["actor_state_dict"]["obs_normalizer._mean"][:, :46])
+    r = train(cfg, show_progress=False)
+    assert r.iterations == 3 and torch.load(r.checkpoint, weights_only=False)["obs_dim"] == 230
+    _, info = load_actor(r.checkpoint)
+    assert info["obs_dim"] == 230
+    with pytest.raises(UserError, match="can only be lengthened"):
+        widen_history(torch.load(r.checkpoint, weights_only=False), 138)
+
+
+def test_an_evaluation_keeps_the_history_its_policy_reads(trained, tmp_path):
+    """A 3-step policy widened to 6 steps drives as before (to float32 rounding: the first layer sums
+    more terms); the environment keeps six steps for it."""
+    _, report = trained
+    wide = tmp_path / "wide.pt"
+    torch.save(widen_history(torch.load(report.checkpoint, weights_only=False), 6 * 46), wide)
+    env = EnvCfg(sim=SimCfg(num_envs=2))
+    a = run_rollouts("transition", "drop", 2, seed=4, env_cfg=env, show_progress=False, checkpoint=report.checkpoint)
+    b = run_rollouts("transition", "drop", 2, seed=4, env_cfg=env, show_progress=False, checkpoint=wide)
+    for key in a.peaks:
+        np.testing.assert_allclose(a.peaks[key], b.peaks[key], rtol=1e-5)
+    np.testing.assert_array_equal(a.final_mode, b.final_mode)
+    assert PolicyController("transition", 2, wide).history_steps == 6
+    with pytest.raises(UserError, match="--env.obs-history-steps 6"):
+        PolicyController("transition", 2, wide).act(np.zeros((2, 138)))

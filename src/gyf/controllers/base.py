@@ -10,15 +10,18 @@ from gyf.sim.command import PDCommand
 
 
 class Controller(Protocol):
-    """A 50 Hz policy over the 3-step observation history."""
+    """A 50 Hz policy over the observation history (the paper's 3 steps)."""
 
     name: str
+    history_steps: int
+    """Observation steps it reads, the newest last: 3 (the paper's), more for a policy trained on a
+    longer history. The environment keeps as many as its longest reader needs."""
 
     def reset(self, ids: np.ndarray) -> None:
         """Forget any internal state of environments ``ids`` (new episode)."""
 
     def act(self, obs_history: np.ndarray) -> PDCommand:
-        """obs_history: (n, 138) = [o_{k-2}, o_{k-1}, o_k] -> the command for step k."""
+        """obs_history: (n, 46 h) = [..., o_{k-1}, o_k], h >= history_steps -> the command for step k."""
 
 
 @runtime_checkable

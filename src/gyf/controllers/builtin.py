@@ -7,7 +7,7 @@ import numpy as np
 from gyf.robot import go1_constants as c
 from gyf.sim.command import PDCommand
 from gyf.tasks.modes import NOMINAL, Mode
-from gyf.tasks.observations import JOINT_POS, OBS_DIM
+from gyf.tasks.observations import HISTORY, JOINT_POS, OBS_DIM
 
 # [CODE] The official code's damping mode: Kp 0, Kd 40 (sheet 8.3), against the paper text's Kd 0.5.
 CODE_DAMPING_KD = 40.0
@@ -16,6 +16,8 @@ CODE_DAMPING_KD = 40.0
 class DampingController:
     """Kp = 0 and Kd = ``kd`` on every motor: the paper's Damping baseline (Kd 0.5, after Ma et al.
     2023), or with ``kd=CODE_DAMPING_KD`` the official code's (Kd 40)."""
+
+    history_steps = HISTORY
 
     def __init__(self, num_envs: int, kd: float = c.KD_DEFAULT):
         self.n = num_envs
@@ -32,6 +34,8 @@ class DampingController:
 
 class HoldController:
     """PD (Kp 20, Kd 0.5) to a fixed nominal pose of one stable mode."""
+
+    history_steps = HISTORY
 
     def __init__(self, num_envs: int, mode: Mode = Mode.STANDING):
         self.n = num_envs

@@ -26,6 +26,7 @@ from gyf.controllers.base import Controller
 from gyf.controllers.planner import planner_input
 from gyf.controllers.planner_rules import INITIAL_HEIGHT_M, SETTLE_STEPS, Skill, reversed_in_obs, update_cmd
 from gyf.sim.command import PDCommand, mix_commands
+from gyf.tasks.observations import HISTORY
 
 # A planner maps inputs (n, 145) to skill logits (n, 3) and a CoM height estimate (n,) m.
 PlannerFn = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
@@ -70,6 +71,7 @@ class Guardian:
         self.name = name
         self.planner = planner
         self.controllers = (working, transition, recovery)
+        self.history_steps = max(HISTORY, *(c.history_steps for c in self.controllers))  # the planner reads 3
         self.cmd = np.zeros(num_envs, dtype=np.int64)
         self.last_choice = np.zeros(num_envs, dtype=np.int64)
         self.height_est_m = np.full(num_envs, INITIAL_HEIGHT_M)

@@ -33,6 +33,7 @@ class HandoverController:
         self.under_test = under_test
         self.working = working
         self.handed_over = handed_over
+        self.history_steps = max(under_test.history_steps, working.history_steps)
 
     def reset(self, ids: np.ndarray) -> None:
         self.under_test.reset(ids)

@@ -21,7 +21,7 @@ from torch import nn
 from gyf.controllers.planner_rules import NUM_SKILLS
 from gyf.errors import PolicyLoadError
 from gyf.policy_store import read_torch_file
-from gyf.tasks.observations import OBS_HISTORY_DIM
+from gyf.tasks.observations import OBS_HISTORY_DIM, history_tail
 
 PLANNER_INPUT_DIM = OBS_HISTORY_DIM + NUM_SKILLS + 1 + NUM_SKILLS  # 145
 CMD = slice(OBS_HISTORY_DIM, OBS_HISTORY_DIM + NUM_SKILLS)
@@ -35,10 +35,10 @@ MIN_STD = 1e-2  # a (nearly) constant input is centred, not blown up
 def planner_input(
     obs_history: np.ndarray, cmd: np.ndarray, prev_height_m: np.ndarray, prev_sigma: np.ndarray
 ) -> np.ndarray:
-    """(n, 145) float32 from obs_history (n, 138), cmd (n,) int, prev_height_m (n,), prev_sigma (n,) int."""
+    """(n, 145) float32 from obs_history (n, 46 h >= 138; the newest 3 steps are read), cmd (n,) int, prev_height_m (n,), prev_sigma (n,) int."""
     n = obs_history.shape[0]
     x = np.zeros((n, PLANNER_INPUT_DIM), dtype=np.float32)
-    x[:, :OBS_HISTORY_DIM] = obs_history
+    x[:, :OBS_HISTORY_DIM] = history_tail(obs_history, OBS_HISTORY_DIM)
     rows = np.arange(n)
     x[rows, CMD.start + cmd] = 1.0
     x[:, PREV_HEIGHT] = prev_height_m

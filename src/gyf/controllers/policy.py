@@ -17,7 +17,7 @@ from gyf.errors import PolicyLoadError
 from gyf.policy_store import read_torch_file
 from gyf.sim.command import PDCommand
 from gyf.tasks.actions import NUM_ACTIONS, joint_target_map
-from gyf.tasks.observations import OBS_HISTORY_DIM
+from gyf.tasks.observations import HISTORY, MAX_HISTORY, OBS_DIM, history_tail
 
 NORMALIZER_EPS = 1e-2  # rsl-rl EmpiricalNormalization: (x - mean) / (std + eps)
 
@@ -65,16 +65,18 @@ def policy_file_from_checkpoint(checkpoint: dict, command: str) -> dict:
 
 
 def load_actor(path: Path) -> tuple[ActorNet, dict]:
-    """Load a policy file or a training checkpoint; checks it fits the 138 -> 12 task."""
+    """Load a policy file or a training checkpoint; checks it fits the task: 46 h -> 12, h steps of
+    history (the paper's 3: 138 inputs)."""
     data = read_torch_file(path, "policy")
     if isinstance(data, dict) and "actor_state_dict" in data:
         data = policy_file_from_checkpoint(data, command="(training checkpoint)")
     if not isinstance(data, dict) or "actor" not in data:
         raise PolicyLoadError(f"{str(path)!r} is not a gyf policy or rsl-rl checkpoint")
-    if data["obs_dim"] != OBS_HISTORY_DIM or data["num_actions"] != NUM_ACTIONS:
+    steps, rest = divmod(data["obs_dim"], OBS_DIM)
+    if rest or not HISTORY <= steps <= MAX_HISTORY or data["num_actions"] != NUM_ACTIONS:
         raise PolicyLoadError(
             f"policy {str(path)!r} does not match the task: it maps {data['obs_dim']} -> {data['num_actions']}, "
-            f"the task needs {OBS_HISTORY_DIM} -> {NUM_ACTIONS}"
+            f"the task needs {OBS_DIM} x h -> {NUM_ACTIONS} with h from {HISTORY} to {MAX_HISTORY} steps"
         )
     net = ActorNet(data["obs_dim"], data["hidden_dims"], data["num_actions"])
     try:
@@ -99,6 +101,7 @@ class PolicyController:
         self.name = name
         self.n = num_envs
         self.net, self.info = load_actor(path)
+        self.history_steps = self.info["obs_dim"] // OBS_DIM
         self.to_joint_targets = joint_target_map(policy_action_space(self.info))
         self._ones = np.ones(num_envs)
 
@@ -106,6 +109,7 @@ class PolicyController:
         pass
 
     def act(self, obs_history: np.ndarray) -> PDCommand:
+        x = history_tail(obs_history, self.info["obs_dim"])
         with torch.inference_mode():
-            u = self.net(torch.from_numpy(obs_history.astype(np.float32))).numpy()
+            u = self.net(torch.from_numpy(x.astype(np.float32))).numpy()
         return PDCommand(q_target=self.to_joint_targets(u.astype(np.float64)), kp_scale=self._ones)

@@ -106,8 +106,8 @@ def run_rollouts(
     scenario = sc.name
     batch = min(env_cfg.sim.num_envs, rollouts)
     cfg = dataclasses.replace(env_cfg, sim=dataclasses.replace(env_cfg.sim, num_envs=batch))
-    env = FallEnv(sc, cfg, seed)
     driver = scenario_driver(controller, batch, sc.handover, lambda: env.active, working, checkpoint, policies)
+    env = FallEnv(sc, cfg.reading(driver.history_steps), seed)
     steps = env.horizon_steps
     standup_steps = int(round(STANDUP_WITHIN_S / CONTROL_DT_S))
     stood_up = np.zeros(rollouts, dtype=bool)

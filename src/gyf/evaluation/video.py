@@ -32,8 +32,9 @@ def render_rollout(
     ``strip``: also write 8 evenly spaced frames side by side as a PNG (for docs).
     """
     cfg = dataclasses.replace(env_cfg, sim=dataclasses.replace(env_cfg.sim, num_envs=1, nthread=1))
-    env = FallEnv(scenario if isinstance(scenario, Scenario) else get_scenario(scenario), cfg, seed)
-    ctrl = scenario_driver(controller, 1, env.scenario.handover, lambda: env.active, working, checkpoint)
+    sc = scenario if isinstance(scenario, Scenario) else get_scenario(scenario)
+    ctrl = scenario_driver(controller, 1, sc.handover, lambda: env.active, working, checkpoint)
+    env = FallEnv(sc, cfg.reading(ctrl.history_steps), seed)
     obs = env.reset()
     model = env.sim.batch.get_model(0)
     data = mujoco.MjData(model)

@@ -1,8 +1,8 @@
-"""ONNX export of a learned controller: observation history (n, 138) -> joint targets (n, 12) in rad.
+"""ONNX export of a learned controller: observation history (n, 46 h) -> joint targets (n, 12) in rad.
 
 The exported graph includes the observation normalizer and the mapping of the
-action onto joint targets, so a deployment needs nothing but the
-138-value observation history. ``export_onnx`` checks onnxruntime against torch.
+action onto joint targets, so a deployment needs nothing but the observation
+history (138 values for the paper's 3 steps). ``export_onnx`` checks onnxruntime against torch.
 """
 
 from __future__ import annotations
@@ -19,7 +19,6 @@ from torch import nn
 from gyf.controllers.policy import load_actor, policy_action_space
 from gyf.robot import go1_constants as c
 from gyf.tasks.actions import ACTION_DEFAULT_RAD, ACTION_SCALE_RAD, Q_AVG_RAD
-from gyf.tasks.observations import OBS_HISTORY_DIM
 
 
 class JointTargetPolicy(nn.Module):
@@ -79,14 +78,15 @@ def export_onnx(policy_path: Path, out: Path, samples: int = 256, seed: int = 0)
 
     actor, info = load_actor(policy_path)
     model = JointTargetPolicy(actor, policy_action_space(info)).eval()
-    dummy = torch.zeros(1, OBS_HISTORY_DIM)
+    width = info["obs_dim"]
+    dummy = torch.zeros(1, width)
     out.parent.mkdir(parents=True, exist_ok=True)
     to_onnx(model, dummy, out, "obs_history", ["joint_targets_rad"])
     # Sample observations around the normalizer's statistics: the inputs the policy sees.
     rng = np.random.default_rng(seed)
     mean = actor.obs_mean.numpy()
     std = actor.obs_std.numpy()
-    obs = (mean + std * rng.normal(size=(samples, OBS_HISTORY_DIM))).astype(np.float32)
+    obs = (mean + std * rng.normal(size=(samples, width))).astype(np.float32)
     with torch.inference_mode():
         expected = model(torch.from_numpy(obs)).numpy()
     session = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])

@@ -257,7 +257,13 @@ def export_guardian(
             raise UserError(
                 f"guardian {guardian!r} uses {name!r} as its {skill} controller; only learned policies and damping export"
             )
-        actor, info = load_actor(files.get(name) or shipped_policy_path(name))
+        path = files.get(name) or shipped_policy_path(name)
+        actor, info = load_actor(path)
+        if info["obs_dim"] != ob.OBS_HISTORY_DIM:  # the runtime keeps the paper's 3-step history
+            raise UserError(
+                f"policy {str(path)!r} reads {info['obs_dim'] // ob.OBS_DIM} observation steps; the deployment "
+                f"bundle carries {ob.HISTORY}-step policies"
+            )
         space = policy_action_space(info)
         model = JointTargetPolicy(actor, space).eval()
         file = f"{skill}.onnx"

@@ -6,10 +6,11 @@ RL-library types appear here.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from gyf.errors import ConfigError
 from gyf.sim.arrays import copy, full_ns, like, to_numpy, vec_norm, zeros_like_ns
 from gyf.sim.batch_sim import CONTROL_DT_S, SimCfg, StepRecord, make_sim
 from gyf.sim.command import PDCommand
@@ -19,6 +20,8 @@ from gyf.tasks.modes import classify_modes, standing_conditions
 from gyf.tasks.observations import (
     ANG_VEL,
     GRAVITY,
+    HISTORY,
+    MAX_HISTORY,
     NoiseCfg,
     ObsHistory,
     add_noise,
@@ -42,13 +45,25 @@ class EnvCfg:
     sim: SimCfg = field(default_factory=lambda: SimCfg(num_envs=256))
     noise: NoiseCfg = field(default_factory=NoiseCfg)
     randomization: RandomizationCfg = field(default_factory=RandomizationCfg)
+    obs_history_steps: int = HISTORY
+    """Observation steps the history keeps (the paper's 3; more for a policy trained on a longer one)."""
+
+    def reading(self, steps: int) -> EnvCfg:
+        """This config with a history long enough for a controller that reads ``steps`` steps."""
+        return replace(self, obs_history_steps=max(self.obs_history_steps, steps))
+
+    def __post_init__(self):
+        if not (HISTORY <= self.obs_history_steps <= MAX_HISTORY):
+            raise ConfigError(
+                EnvCfg, "obs_history_steps", f"must lie in [{HISTORY}, {MAX_HISTORY}], got {self.obs_history_steps}"
+            )
 
 
 @dataclass
 class EnvStep:
     """One control step's result.
 
-    obs_history: (n, 138) observations after the step.
+    obs_history: (n, 46 h) observations after the step (h = ``EnvCfg.obs_history_steps``).
     record: physics-rate records of the step (see ``StepRecord``).
     active: (n,) True where the controller under test drove this step.
     unstable: (n,) True where the simulation went unstable and was reset.
@@ -71,7 +86,7 @@ class FallEnv:
         ref, xp, n = self.sim.ref, self.sim.xp, self.n
         # Observation noise: numpy's stream on the CPU backend, a torch generator on a resident device.
         self.noise_rng = self.rng if xp is np else self._torch_generator(ref, seed)
-        self.history = ObsHistory(n, ref)
+        self.history = ObsHistory(n, ref, cfg.obs_history_steps)
         i64, flag = xp.int64, xp.bool
         self.step_count = zeros_like_ns(n, ref, i64)
         self.active = zeros_like_ns(n, ref, flag)
@@ -97,7 +112,7 @@ class FallEnv:
         return int(round((self.scenario.working_s + self.scenario.horizon_s) / CONTROL_DT_S))
 
     def reset(self, ids: np.ndarray | None = None) -> np.ndarray:
-        """Draw fresh starts for ``ids`` (all by default); returns the (n, 138) history."""
+        """Draw fresh starts for ``ids`` (all by default); returns the (n, 46 h) history."""
         ids = np.arange(self.n) if ids is None else to_numpy(ids)  # starts are drawn on the host
         ref = self.sim.ref
         st = self.scenario.sample(self.kin, self.rng, len(ids))

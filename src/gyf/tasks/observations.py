@@ -1,4 +1,7 @@
-"""The paper's observation o_k = [omega, q, q_dot, g, c, a_{k-1}] (46,) and its 3-step history."""
+"""The paper's observation o_k = [omega, q, q_dot, g, c, a_{k-1}] (46,) and its 3-step history.
+
+An environment may keep more steps (``EnvCfg.obs_history_steps``) for a policy that reads a longer
+history; every consumer reads its own last steps, so the paper's 3-step controllers are unchanged."""
 
 from __future__ import annotations
 
@@ -7,13 +10,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gyf.errors import ConfigError
+from gyf.errors import ConfigError, UserError
 from gyf.sim.arrays import const, copy, device_of, vec_norm, xp_of, zeros_like_ns
 from gyf.sim.batch_sim import CONTROL_DT_S
 
 OBS_DIM = 46
 HISTORY = 3
 OBS_HISTORY_DIM = OBS_DIM * HISTORY  # 138
+MAX_HISTORY = 50  # 1 s at 50 Hz
 FOOT_CONTACT_THRESHOLD_N = 1.0
 
 
@@ -120,12 +124,22 @@ def uniform(rng, low: float, high: float, shape: tuple[int, ...], ref) -> np.nda
     return low + (high - low) * torch.rand(shape, generator=rng, dtype=ref.dtype, device=ref.device)
 
 
-class ObsHistory:
-    """[o_{k-2}, o_{k-1}, o_k] per environment, (n, 138), oldest first."""
+def history_tail(obs_history: np.ndarray, width: int) -> np.ndarray:
+    """The newest ``width`` columns of a flat history (n, 46 h), for a consumer that reads fewer steps."""
+    if obs_history.shape[1] < width:
+        raise UserError(
+            f"the environment keeps {obs_history.shape[1] // OBS_DIM} observation steps, a consumer reads "
+            f"{width // OBS_DIM}: pass --env.obs-history-steps {width // OBS_DIM}"
+        )
+    return obs_history[:, obs_history.shape[1] - width :]
 
-    def __init__(self, num_envs: int, ref=None):
+
+class ObsHistory:
+    """[o_{k-h+1}, ..., o_k] per environment, (n, 46 h), oldest first (h = 3: the paper's 138)."""
+
+    def __init__(self, num_envs: int, ref=None, steps: int = HISTORY):
         """ref: an array whose namespace, dtype and device the buffer takes (default numpy float64)."""
-        self.buf = zeros_like_ns((num_envs, HISTORY, OBS_DIM), np.zeros(0) if ref is None else ref)
+        self.buf = zeros_like_ns((num_envs, steps, OBS_DIM), np.zeros(0) if ref is None else ref)
 
     def reset(self, ids: np.ndarray, obs: np.ndarray) -> None:
         """Fill the history of ``ids`` with their first observation (k, 46)."""
@@ -137,4 +151,4 @@ class ObsHistory:
         return self.flat()
 
     def flat(self) -> np.ndarray:
-        return copy(self.buf.reshape(self.buf.shape[0], OBS_HISTORY_DIM))
+        return copy(self.buf.reshape(self.buf.shape[0], -1))

@@ -23,7 +23,7 @@ from gyf.sim.physics import ground_contact_force, kinematic_acc, paper_contact_f
 from gyf.tasks.actions import NUM_ACTIONS, ActionSpace, joint_target_map
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.modes import MODE_NAMES, Mode, NominalState
-from gyf.tasks.observations import OBS_HISTORY_DIM, projected_gravity
+from gyf.tasks.observations import OBS_DIM, projected_gravity
 from gyf.tasks.rewards import TERMS, RewardContext, in_goal_mode
 from gyf.tasks.safety import SafetyPeaks
 from gyf.tasks.scenarios import get_scenario
@@ -59,7 +59,7 @@ class TaskCfg:
 
 @dataclass
 class TaskStep:
-    """obs (n, 138), privileged (n, 16), reward/done/time_out (n,), log: scalars for TensorBoard."""
+    """obs (n, 46 h), privileged (n, 16), reward/done/time_out (n,), log: scalars for TensorBoard."""
 
     obs: np.ndarray
     privileged: np.ndarray
@@ -72,7 +72,6 @@ class TaskStep:
 class RLTask:
     """Base of the three low-level tasks; subclasses set the class attributes and ``target_index``."""
 
-    num_obs = OBS_HISTORY_DIM
     num_privileged = PRIVILEGED_DIM
     num_actions = NUM_ACTIONS
     targets: tuple[NominalState, ...]
@@ -84,6 +83,7 @@ class RLTask:
         self.cfg = cfg
         self.env = FallEnv(get_scenario(cfg.scenario, cfg.model_file), cfg.env, seed)
         self.n = cfg.env.sim.num_envs
+        self.num_obs = OBS_DIM * cfg.env.obs_history_steps  # 138 with the paper's 3 steps
         self.max_episode_length = int(round(cfg.episode_s / CONTROL_DT_S))
         sim = self.env.sim
         ref, xp = sim.ref, sim.xp

@@ -12,6 +12,7 @@ from gyf.errors import UserError
 from gyf.files import sha256_file
 from gyf.policy_store import read_torch_file, shipped_policy_path
 from gyf.robot.go1_model import IMPRATIO
+from gyf.tasks.observations import OBS_DIM
 
 
 def load_checkpoint(path: Path) -> dict:
@@ -70,6 +71,36 @@ def migrate_task_cfg(task: dict) -> dict:
         "noise": {"enabled": task.get("noise", True)},
         "randomization": {"enabled": task.get("randomize", True)},
     }
+    return out
+
+
+def widen_history(loaded: dict, obs_dim: int) -> dict:
+    """A checkpoint's actor and critic re-expressed on a longer observation history of ``obs_dim`` inputs.
+
+    The history is oldest first, so the checkpoint's inputs become the newest columns (the critic's
+    privileged state stays after them). The older steps' first-layer weights start at zero, so the
+    policy and the value are the checkpoint's until training moves them, and their normalizer statistics
+    are copied from the checkpoint's oldest step: every step of the history has the same distribution.
+    The optimizer state is not carried over (its first-layer moments have the old shape)."""
+    old = int(loaded["obs_dim"])
+    extra = obs_dim - old
+    if extra < 0 or extra % OBS_DIM:
+        raise UserError(
+            f"the checkpoint reads {old // OBS_DIM} observation steps ({old} inputs), this run "
+            f"{obs_dim // OBS_DIM}: a history can only be lengthened"
+        )
+    out = {k: v for k, v in loaded.items() if k != "optimizer_state_dict"}
+    for key in ("actor_state_dict", "critic_state_dict"):
+        sd = dict(loaded[key])
+        w = sd["mlp.0.weight"]  # (hidden, inputs)
+        sd["mlp.0.weight"] = torch.cat([w.new_zeros(w.shape[0], extra), w], dim=1)
+        for stat in ("_mean", "_var", "_std"):
+            name = f"obs_normalizer.{stat}"
+            if name in sd:
+                t = sd[name]  # (1, inputs)
+                sd[name] = torch.cat([t[:, :OBS_DIM].repeat(1, extra // OBS_DIM), t], dim=1)
+        out[key] = sd
+    out["obs_dim"] = obs_dim
     return out
 
 

@@ -43,7 +43,7 @@ from gyf.sim.batch_sim import CONTROL_DT_S, BatchSim, SimCfg
 from gyf.sim.physics import kinematic_acc
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.modes import Mode
-from gyf.tasks.observations import OBS_HISTORY_DIM
+from gyf.tasks.observations import OBS_HISTORY_DIM, history_tail
 from gyf.tasks.scenarios import get_scenario
 from gyf.tasks.starts import PLANNER_BALL_PROBABILITY, PLANNER_HORIZON_S, PLANNER_WORKING_S
 from gyf.training.config import cfg_to_dict
@@ -267,8 +267,9 @@ def collection_controllers(cfg: PlannerDataCfg, n: int) -> tuple:
 def _collect_pass(cfg: PlannerDataCfg, sc, rollouts: int, seed: int, falling: bool, show_progress: bool):
     """``rollouts`` labelled rollouts of scenario ``sc``; returns (rollouts, ball (R,), end (R,), dropped)."""
     n = min(cfg.env.sim.num_envs, rollouts)
-    env = FallEnv(sc, dataclasses.replace(cfg.env, sim=dataclasses.replace(cfg.env.sim, num_envs=n)), seed)
     controllers = collection_controllers(cfg, n)
+    env_cfg = dataclasses.replace(cfg.env, sim=dataclasses.replace(cfg.env.sim, num_envs=n))
+    env = FallEnv(sc, env_cfg.reading(max(c.history_steps for c in controllers)), seed)
     height_rng = np.random.default_rng([seed, 1])  # apart from the env's stream
     lag_rng = np.random.default_rng([seed, 2])
     max_steps = env.horizon_steps
@@ -327,7 +328,7 @@ def _collect_pass(cfg: PlannerDataCfg, sc, rollouts: int, seed: int, falling: bo
             buf.write(
                 ids,
                 t[ids],
-                obs_history=obs,
+                obs_history=history_tail(obs, OBS_HISTORY_DIM),  # the planner reads 3 steps
                 cmd=lab.cmd,
                 prev_height_m=h_in,
                 prev_sigma=prev_in,

@@ -192,9 +192,9 @@ def false_alarm_fraction(planner: PlannerFn, collect_cfg: PlannerDataCfg, rollou
     until then, so every such choice is a false alarm)."""
     n = rollouts
     env_cfg = dataclasses.replace(collect_cfg.env, sim=dataclasses.replace(collect_cfg.env.sim, num_envs=n))
-    env = FallEnv(get_scenario("ball", collect_cfg.model_file), env_cfg, seed)
     working, transition, recovery = collection_controllers(collect_cfg, n)
     guardian = Guardian(n, planner, working=working, transition=transition, recovery=recovery)
+    env = FallEnv(get_scenario("ball", collect_cfg.model_file), env_cfg.reading(guardian.history_steps), seed)
     obs = env.reset()
     guardian.reset(np.arange(n))
     alarmed = np.zeros(n, dtype=bool)

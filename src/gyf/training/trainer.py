@@ -28,7 +28,7 @@ from gyf.controllers.policy import policy_action_space
 from gyf.tasks.actions import NUM_ACTIONS, action_space_affine
 from gyf.tasks.registry import task_for
 from gyf.tasks.rl_task import RLTask
-from gyf.training.checkpoints import load_checkpoint
+from gyf.training.checkpoints import load_checkpoint, widen_history
 from gyf.training.config import TrainCfg, cfg_to_dict, device_resident, effective_ppo, rsl_rl_cfg, run_record
 from gyf.training.vec_env import GyfVecEnv
 
@@ -103,6 +103,8 @@ def init_weights(alg: PPO, path: Path, init_std: float | None, action_space: str
     """Actor and critic weights (with normalizers) of another run's checkpoint, its actions carried over
     into this run's action space; optimizer and iteration fresh."""
     loaded = dict(load_checkpoint(path))  # its actor is replaced below
+    if loaded["obs_dim"] != alg.actor.obs_dim:
+        loaded = widen_history(loaded, alg.actor.obs_dim)
     src = policy_action_space(loaded)
     loaded["actor_state_dict"] = convert_actor_action_space(loaded["actor_state_dict"], src, action_space)
     alg.load(loaded, {"actor": True, "critic": True}, strict=True)
@@ -132,7 +134,14 @@ def train(cfg: TrainCfg, show_progress: bool = True) -> TrainReport:
     # A resumed segment draws a new stream of starts, still fixed by (seed, iteration).
     env, alg = build(cfg, seed_offset=start_it)
     if loaded is not None:
-        alg.load(loaded, None, strict=True)
+        if loaded["obs_dim"] != env.task.num_obs:  # resumed on a longer observation history
+            lr = loaded["optimizer_state_dict"]["param_groups"][0]["lr"]
+            alg.load(widen_history(loaded, env.task.num_obs), {"actor": True, "critic": True}, strict=True)
+            for group in alg.optimizer.param_groups:
+                group["lr"] = lr
+            alg.learning_rate = lr
+        else:
+            alg.load(loaded, None, strict=True)
         if cfg.ppo.schedule == "fixed":  # the configured rate, not the one the checkpoint's optimizer ended at
             for group in alg.optimizer.param_groups:
                 group["lr"] = cfg.ppo.learning_rate
