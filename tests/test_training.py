@@ -542,3 +542,12 @@ def test_an_evaluation_keeps_the_history_its_policy_reads(trained, tmp_path):
     assert PolicyController("transition", 2, wide).history_steps == 6
     with pytest.raises(UserError, match="--env.obs-history-steps 6"):
         PolicyController("transition", 2, wide).act(np.zeros((2, 138)))
+
+
+def test_init_std_resets_the_action_noise_of_a_resumed_run(trained, tmp_path):
+    _, report = trained
+    before = torch.load(report.checkpoint, weights_only=False)["actor_state_dict"]["distribution.std_param"]
+    r = train(replace(TINY, log_dir=tmp_path, resume=report.checkpoint, max_iterations=3, init_std=0.05), False)
+    after = torch.load(r.checkpoint, weights_only=False)["actor_state_dict"]["distribution.std_param"]
+    # One iteration (40 Adam steps of at most ~1e-3) moves it little from 0.05; it started near 0.2.
+    assert before.min() > 0.15 and (after - 0.05).abs().max() < 0.045

@@ -66,7 +66,7 @@ class TrainCfg:
     init_from: Path | None = None
     """Start a new run from this checkpoint's (or policy file's) weights: fine-tuning, iteration 0."""
     init_std: float | None = None
-    """With --init-from: reset the action noise to this std (default: keep the checkpoint's)."""
+    """With --init-from or --resume: reset the action noise to this std (default: keep the checkpoint's)."""
 
 
 def _train_cfg_type(name: str, spec: TaskSpec) -> type[TrainCfg]:

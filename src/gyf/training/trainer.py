@@ -109,8 +109,13 @@ def init_weights(alg: PPO, path: Path, init_std: float | None, action_space: str
     loaded["actor_state_dict"] = convert_actor_action_space(loaded["actor_state_dict"], src, action_space)
     alg.load(loaded, {"actor": True, "critic": True}, strict=True)
     if init_std is not None:
-        with torch.no_grad():
-            alg.get_policy().distribution.std_param.fill_(init_std)
+        reset_std(alg, init_std)
+
+
+def reset_std(alg: PPO, std: float) -> None:
+    """Every action's exploration std set to ``std`` (in the action space's units)."""
+    with torch.no_grad():
+        alg.get_policy().distribution.std_param.fill_(std)
 
 
 def native_bf16(device: str) -> bool:
@@ -142,6 +147,8 @@ def train(cfg: TrainCfg, show_progress: bool = True) -> TrainReport:
             alg.learning_rate = lr
         else:
             alg.load(loaded, None, strict=True)
+        if cfg.init_std is not None:
+            reset_std(alg, cfg.init_std)
         if cfg.ppo.schedule == "fixed":  # the configured rate, not the one the checkpoint's optimizer ended at
             for group in alg.optimizer.param_groups:
                 group["lr"] = cfg.ppo.learning_rate
