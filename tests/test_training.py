@@ -19,6 +19,7 @@ from gyf.files import sha256_file
 from gyf.policy_store import shipped_policy_path
 from gyf.robot import go1_constants as c
 from gyf.runtime.export import export_onnx
+from gyf.runtime.guardian_export import export_guardian
 from gyf.sim.batch_sim import SimCfg
 from gyf.sim.randomization import RandomizationCfg
 from gyf.tasks.actions import (
@@ -540,6 +541,9 @@ def test_an_evaluation_keeps_the_history_its_policy_reads(trained, tmp_path):
         np.testing.assert_allclose(a.peaks[key], b.peaks[key], rtol=1e-5)
     np.testing.assert_array_equal(a.final_mode, b.final_mode)
     assert PolicyController("transition", 2, wide).history_steps == 6
+    assert export_onnx(wide, tmp_path / "wide.onnx", samples=16).max_abs_diff_rad < 1e-5
+    with pytest.raises(UserError, match="deployment bundle carries 3-step policies"):
+        export_guardian(tmp_path / "bundle", "gyf", policies={"transition": wide})
     with pytest.raises(UserError, match="--env.obs-history-steps 6"):
         PolicyController("transition", 2, wide).act(np.zeros((2, 138)))
 
