@@ -230,13 +230,15 @@ def export_guardian(
         raise UserError(f"unknown guardian {guardian!r} (choose from {', '.join(GUARDIANS)})")
     spec = GUARDIANS[guardian]
     files = dict(policies or {})
+    actors = {}  # each learned policy, loaded once and checked before the recording runs it
     for name in (spec.working, spec.transition, spec.recovery):
-        path = files.get(name) or shipped_policy_path(name)
-        if name in LEARNED and load_actor(path)[1]["obs_dim"] != ob.OBS_HISTORY_DIM:
-            # The runtime keeps the paper's 3-step history.
-            raise UserError(
-                f"policy {str(path)!r} reads a longer history; the deployment bundle carries 3-step policies"
-            )
+        if name in LEARNED and name not in actors:
+            path = files.get(name) or shipped_policy_path(name)
+            actors[name] = load_actor(path)
+            if actors[name][1]["obs_dim"] != ob.OBS_HISTORY_DIM:  # the runtime keeps the paper's 3-step history
+                raise UserError(
+                    f"policy {str(path)!r} reads a longer history; the deployment bundle carries 3-step policies"
+                )
     out.mkdir(parents=True, exist_ok=True)
     rec = recording or record_guardian(guardian, scenario, check_envs, check_steps, seed, files)
     history = rec.obs_history.reshape(-1, ob.OBS_HISTORY_DIM).astype(np.float32)
@@ -264,7 +266,7 @@ def export_guardian(
             raise UserError(
                 f"guardian {guardian!r} uses {name!r} as its {skill} controller; only learned policies and damping export"
             )
-        actor, info = load_actor(files.get(name) or shipped_policy_path(name))
+        actor, info = actors[name]
         space = policy_action_space(info)
         model = JointTargetPolicy(actor, space).eval()
         file = f"{skill}.onnx"

@@ -118,6 +118,13 @@ def reset_std(alg: PPO, std: float) -> None:
         alg.get_policy().distribution.std_param.fill_(std)
 
 
+def set_learning_rate(alg: PPO, lr: float) -> None:
+    """The optimizer's rate and the one the adaptive schedule starts from."""
+    for group in alg.optimizer.param_groups:
+        group["lr"] = lr
+    alg.learning_rate = lr
+
+
 def native_bf16(device: str) -> bool:
     """Whether ``device`` computes bf16 in hardware (a CPU with AVX-512 BF16 or AMX, a recent GPU)."""
     if device.startswith("cuda"):
@@ -139,20 +146,15 @@ def train(cfg: TrainCfg, show_progress: bool = True) -> TrainReport:
     # A resumed segment draws a new stream of starts, still fixed by (seed, iteration).
     env, alg = build(cfg, seed_offset=start_it)
     if loaded is not None:
-        if loaded["obs_dim"] != env.task.num_obs:  # resumed on a longer observation history
-            lr = loaded["optimizer_state_dict"]["param_groups"][0]["lr"]
-            alg.load(widen_history(loaded, env.task.num_obs), {"actor": True, "critic": True}, strict=True)
-            for group in alg.optimizer.param_groups:
-                group["lr"] = lr
-            alg.learning_rate = lr
+        if loaded["obs_dim"] != alg.actor.obs_dim:  # resumed on a longer observation history
+            alg.load(widen_history(loaded, alg.actor.obs_dim), {"actor": True, "critic": True}, strict=True)
+            set_learning_rate(alg, loaded["optimizer_state_dict"]["param_groups"][0]["lr"])
         else:
             alg.load(loaded, None, strict=True)
         if cfg.init_std is not None:
             reset_std(alg, cfg.init_std)
         if cfg.ppo.schedule == "fixed":  # the configured rate, not the one the checkpoint's optimizer ended at
-            for group in alg.optimizer.param_groups:
-                group["lr"] = cfg.ppo.learning_rate
-            alg.learning_rate = cfg.ppo.learning_rate
+            set_learning_rate(alg, cfg.ppo.learning_rate)
     elif cfg.init_from is not None:
         init_weights(alg, Path(cfg.init_from), cfg.init_std, cfg.task.action_space)
     record = run_record(cfg)  # once: the model file's sha256 as the run began
