@@ -39,7 +39,7 @@ from gyf.tasks.scenarios import get_scenario
 from gyf.tasks.standing import StandingRewardScales, StandingTask, StandingTaskCfg
 from gyf.tasks.starts import sample_near_standing
 from gyf.tasks.transition import TransitionTask, TransitionTaskCfg
-from gyf.training.checkpoints import widen_history
+from gyf.training.checkpoints import saved_train_cfg, widen_critic, widen_history
 from gyf.training.config import TRAIN_CFGS, PPOCfg, TrainCfg, effective_ppo
 from gyf.training.trainer import build, init_weights, train
 from gyf_cli import run_gyf
@@ -176,6 +176,7 @@ def run_cli(*args):
         (["train", "juggling"], "train needs a task"),
         (["eval", "--controller", "transition", "--checkpoint", "/nonexistent.pt"], "not found"),
         (["export", "--controller", "damping"], "not a learned controller"),
+        (["train", "standing", "--critic-warmup-iterations", "-1"], "--critic-warmup-iterations must be"),
     ],
 )
 def test_training_bad_inputs(args, needle):
@@ -555,3 +556,82 @@ def test_init_std_resets_the_action_noise_of_a_resumed_run(trained, tmp_path):
     after = torch.load(r.checkpoint, weights_only=False)["actor_state_dict"]["distribution.std_param"]
     # One iteration (40 Adam steps of at most ~1e-3) moves it little from 0.05; it started near 0.2.
     assert before.min() > 0.15 and (after - 0.05).abs().max() < 0.045
+
+
+def test_a_critic_that_sees_the_physics_reads_the_true_state_and_the_drawn_parameters():
+    """Ranges pinned to one value: each drawn parameter reads back as its offset from nominal, scaled
+    (friction 0.5: -0.5 x 2; restitution 0.4: 1 - damping ratio 0.280, x 1.5; Kp x 1.05: 0.05 x 10;
+    Kd x 0.9: -0.1 x 10; trunk +0.5 kg). The sensed columns are the noise-free readings."""
+    rand = RandomizationCfg(
+        friction=(0.5, 0.5), restitution=(0.4, 0.4), kp_scale=(1.05, 1.05), kd_scale=(0.9, 0.9),
+        trunk_mass_delta_kg=(0.5, 0.5), trunk_com_shift_m=0.0,
+    )  # fmt: skip
+    env = replace(training_env(3), randomization=rand)
+    task = StandingTask(StandingTaskCfg(env=env, critic_sees_physics=True), seed=2)
+    assert task.num_privileged == 42
+    _, priv = task.reset()
+    zeta = -math.log(0.4) / math.sqrt(math.pi**2 + math.log(0.4) ** 2)
+    want = [-1.0, 1.5 * (1 - zeta), 0.5, -1.0, 0.5, 0.0, 0.0, 0.0]
+    np.testing.assert_allclose(priv[:, 34:], np.tile(want, (3, 1)), atol=1e-9)
+    out = task.step(np.zeros((3, 12)))
+    s = task.env.sim
+    np.testing.assert_array_equal(out.privileged[:, 16:19], s.qvel[:, 3:6])
+    np.testing.assert_array_equal(out.privileged[:, 19:31], s.qvel[:, 6:18])
+    g = out.privileged[:, 31:34]
+    np.testing.assert_allclose(np.linalg.norm(g, axis=1), 1.0)
+    assert np.abs(out.obs[:, -46:][:, 27:30] - g).max() > 0  # the policy's reading is noisy
+    plain = StandingTask(StandingTaskCfg(env=env), seed=2)
+    assert plain.num_privileged == 16 and plain.reset()[1].shape == (3, 16)
+    off = StandingTask(
+        StandingTaskCfg(env=replace(env, randomization=RandomizationCfg(enabled=False)), critic_sees_physics=True),
+        seed=2,
+    )
+    np.testing.assert_array_equal(off.reset()[1][:, 34:], 0.0)
+
+
+def test_a_run_resumed_with_a_critic_that_sees_the_physics_starts_as_its_checkpoint(trained, tmp_path):
+    """The physics columns' first-layer weights start at zero: the value is the checkpoint's whatever
+    they hold. In the critic's warm-up the actor stays the checkpoint's while the critic learns."""
+    _, report = trained
+    source = torch.load(report.checkpoint, weights_only=False)
+    cfg = replace(
+        TINY,
+        task=replace(TINY.task, critic_sees_physics=True),
+        log_dir=tmp_path,
+        resume=report.checkpoint,
+        max_iterations=4,
+        critic_warmup_iterations=2,
+    )
+    wide = widen_critic(source, 138 + 42)
+    _, alg = build(cfg)
+    alg.load(wide, {"actor": True, "critic": True}, strict=True)
+    _, old = build(TINY)
+    old.load(source, {"actor": True, "critic": True}, strict=True)
+    x, priv = torch.randn(4, 138), torch.randn(4, 42)
+    with torch.no_grad():
+        torch.testing.assert_close(
+            alg.critic(TensorDict({"policy": x, "privileged": priv}, batch_size=[4])),
+            old.critic(TensorDict({"policy": x, "privileged": priv[:, :16]}, batch_size=[4])),
+        )
+    mean = wide["critic_state_dict"]["obs_normalizer._mean"]
+    old_mean = source["critic_state_dict"]["obs_normalizer._mean"]
+    torch.testing.assert_close(mean[:, 154:157], old_mean[:, 92:95])  # gyro: the newest step's reading
+    torch.testing.assert_close(mean[:, 169:172], old_mean[:, 119:122])  # gravity
+    assert mean.shape == (1, 180) and (mean[:, 172:] == 0).all()
+    warm = train(replace(cfg, max_iterations=3), show_progress=False)
+    state = torch.load(warm.checkpoint, weights_only=False)
+    for k, v in source["actor_state_dict"].items():
+        torch.testing.assert_close(state["actor_state_dict"][k], v, rtol=0, atol=0)
+    assert not torch.equal(
+        state["critic_state_dict"]["mlp.0.weight"][:, :154], source["critic_state_dict"]["mlp.0.weight"]
+    )
+    assert state["critic_state_dict"]["mlp.0.weight"][:, 154:].abs().max() > 0
+    saved = saved_train_cfg(warm.checkpoint)
+    assert saved["task"]["critic_sees_physics"] and "critic_warmup_iterations" not in saved
+    on = replace(cfg, log_dir=tmp_path / "on", resume=warm.checkpoint, critic_warmup_iterations=0)
+    after = train(on, show_progress=False)
+    assert after.iterations == 4
+    moved = torch.load(after.checkpoint, weights_only=False)["actor_state_dict"]["mlp.0.weight"]
+    assert not torch.equal(moved, source["actor_state_dict"]["mlp.0.weight"])
+    with pytest.raises(UserError, match="can only be widened"):
+        widen_critic(source, 138 + 20)

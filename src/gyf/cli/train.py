@@ -63,6 +63,11 @@ def run_train(cfg) -> None:
         check_init_checkpoint(Path(cfg.init_from))
     if cfg.init_std is not None and cfg.init_std <= 0:
         raise UserError(f"--init-std must be positive, got {cfg.init_std}")
+    if cfg.critic_warmup_iterations < 0 or not cfg.critic_warmup_lr > 0:
+        raise UserError(
+            "--critic-warmup-iterations must be non-negative and --critic-warmup-lr positive, got "
+            f"{cfg.critic_warmup_iterations} and {cfg.critic_warmup_lr}"
+        )
     check_writable_dir(Path(cfg.log_dir))
     try:
         report = train(cfg)

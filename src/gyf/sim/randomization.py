@@ -96,3 +96,38 @@ def apply_randomization(sim: SimBase, ids: np.ndarray, cfg: RandomizationCfg, rn
     sim.body_mass[ids, trunk] = like(sim.trunk_mass_kg + rng.uniform(*cfg.trunk_mass_delta_kg, size=k), ref)
     shift = rng.uniform(-cfg.trunk_com_shift_m, cfg.trunk_com_shift_m, size=(k, 3))
     sim.body_ipos[ids, trunk] = like(sim.trunk_com_b + shift, ref)
+
+
+# What ``drawn_physics`` returns per simulation: each parameter's offset from its value with
+# randomization off, scaled so the default ranges span about +-1.
+DRAWN_PHYSICS = (
+    "ground friction",
+    "ground restitution (as 1 - contact damping ratio)",
+    "Kp scale",
+    "Kd scale",
+    "trunk mass change",
+    "trunk CoM shift x",
+    "trunk CoM shift y",
+    "trunk CoM shift z",
+)
+_DRAWN_PHYSICS_SCALE = (2.0, 1.5, 10.0, 10.0, 1.0, 1 / 0.03, 1 / 0.03, 1 / 0.03)
+
+
+def drawn_physics(sim: SimBase) -> np.ndarray:
+    """(n, 8) the physical parameters each simulation was drawn with (``DRAWN_PHYSICS``), for a
+    critic that sees them. Read back from the model, so a disabled randomization reads zeros."""
+    xp, ref = sim.xp, sim.ref
+    g = int(sim.ground_geom_ids[0])  # floor and stage share every draw
+    zeta = -sim.geom_solref[:, g, 1] / CONTACT_CRITICAL_DAMPING
+    out = xp.stack(
+        [
+            sim.geom_friction[:, g, 0] - NOMINAL_FRICTION,
+            1.0 - zeta,
+            sim.kp[:, 0] / c.KP_DEFAULT - 1.0,
+            sim.kd[:, 0] / c.KD_DEFAULT - 1.0,
+            sim.body_mass[:, sim.trunk_id] - sim.trunk_mass_kg,
+            *xp.unstack(sim.body_ipos[:, sim.trunk_id] - like(sim.trunk_com_b, ref), axis=1),
+        ],
+        axis=1,
+    )
+    return out * like(np.array(_DRAWN_PHYSICS_SCALE), ref)

@@ -20,6 +20,7 @@ from gyf.sim.arrays import copy, full_ns, like, to_numpy, zeros_like_ns
 from gyf.sim.batch_sim import CONTROL_DT_S, SimCfg
 from gyf.sim.command import PDCommand
 from gyf.sim.physics import ground_contact_force, kinematic_acc, paper_contact_force
+from gyf.sim.randomization import drawn_physics
 from gyf.tasks.actions import NUM_ACTIONS, ActionSpace, joint_target_map
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.modes import MODE_NAMES, Mode, NominalState
@@ -29,6 +30,9 @@ from gyf.tasks.safety import SafetyPeaks
 from gyf.tasks.scenarios import get_scenario
 
 PRIVILEGED_DIM = 16
+# With ``critic_sees_physics``: the noise-free angular velocity (3), joint velocities (12) and
+# gravity (3) in the observation's units, then the drawn physics (8).
+PHYSICS_PRIVILEGED_DIM = 26
 LOGGED_MODES = (Mode.REGULAR, Mode.REVERSED, Mode.STANDING)
 
 
@@ -55,11 +59,14 @@ class TaskCfg:
     """How actions become joint targets (tasks/actions.py); recorded in every policy file."""
     model_file: Path | None = None
     """Another Go1's MJCF to train on instead of gyf's model (``--model FILE``)."""
+    critic_sees_physics: bool = False
+    """The critic also sees the noise-free gyro, joint velocities and gravity and the randomized
+    physics (``sim/randomization.py``'s ``drawn_physics``): ``PHYSICS_PRIVILEGED_DIM`` more inputs."""
 
 
 @dataclass
 class TaskStep:
-    """obs (n, 46 h), privileged (n, 16), reward/done/time_out (n,), log: scalars for TensorBoard."""
+    """obs (n, 46 h), privileged (n, 16 or 42), reward/done/time_out (n,), log: scalars for TensorBoard."""
 
     obs: np.ndarray
     privileged: np.ndarray
@@ -72,7 +79,6 @@ class TaskStep:
 class RLTask:
     """Base of the three low-level tasks; subclasses set the class attributes and ``target_index``."""
 
-    num_privileged = PRIVILEGED_DIM
     num_actions = NUM_ACTIONS
     targets: tuple[NominalState, ...]
     """Nominal states the distance terms pull towards; ``target_index`` picks one per env."""
@@ -84,6 +90,7 @@ class RLTask:
         self.env = FallEnv(get_scenario(cfg.scenario, cfg.model_file), cfg.env, seed)
         self.n = cfg.env.sim.num_envs
         self.num_obs = OBS_DIM * cfg.env.obs_history_steps  # 138 with the paper's 3 steps
+        self.num_privileged = PRIVILEGED_DIM + (PHYSICS_PRIVILEGED_DIM if cfg.critic_sees_physics else 0)
         self.max_episode_length = int(round(cfg.episode_s / CONTROL_DT_S))
         sim = self.env.sim
         ref, xp = sim.ref, sim.xp
@@ -135,9 +142,10 @@ class RLTask:
         self.episode_step[ids] = 0
 
     def privileged(self) -> np.ndarray:
-        """Critic-only state: base velocity, height, target, contact loads, ball, (n, 16)."""
+        """Critic-only state, (n, num_privileged): base velocity, height, target, contact loads, ball;
+        with ``critic_sees_physics`` also the true sensed state and the randomized physics."""
         s, env = self.env.sim, self.env
-        out = zeros_like_ns((self.n, PRIVILEGED_DIM), self.ref)
+        out = zeros_like_ns((self.n, self.num_privileged), self.ref)
         out[:, 0:3] = s.qvel[:, 0:3]
         out[:, 3] = s.qpos[:, 2]
         out[:, 4] = self._nominal_g[self.target_index(), 2]  # -1 regular, +1 reversed, 0 standing
@@ -148,6 +156,12 @@ class RLTask:
             out[present, 6:9] = s.qpos[present, a : a + 3] - s.qpos[present, 0:3]
             out[present, 9:12] = s.qvel[present, v : v + 3]
         out[:, 12:16] = self._last_foot_z / 50.0
+        if self.cfg.critic_sees_physics:
+            p = PRIVILEGED_DIM
+            out[:, p : p + 3] = s.qvel[:, 3:6]
+            out[:, p + 3 : p + 15] = s.qvel[:, 6:18]
+            out[:, p + 15 : p + 18] = projected_gravity(s.qpos[:, 3:7])
+            out[:, p + 18 : p + 26] = drawn_physics(s)
         return out
 
     # --- stepping --------------------------------------------------------------------

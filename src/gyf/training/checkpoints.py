@@ -12,7 +12,8 @@ from gyf.errors import UserError
 from gyf.files import sha256_file
 from gyf.policy_store import read_torch_file, shipped_policy_path
 from gyf.robot.go1_model import IMPRATIO
-from gyf.tasks.observations import OBS_DIM
+from gyf.tasks.observations import ANG_VEL, GRAVITY, JOINT_VEL, OBS_DIM
+from gyf.tasks.rl_task import PHYSICS_PRIVILEGED_DIM
 
 
 def load_checkpoint(path: Path) -> dict:
@@ -27,13 +28,17 @@ def _read(path: Path, stamp: tuple[int, int] | None) -> dict:
     return read_torch_file(path, "checkpoint")
 
 
+# A run's own start: not carried over to the runs that resume it.
+SEGMENT_FLAGS = ("resume", "init_from", "init_std", "critic_warmup_iterations")
+
+
 def saved_train_cfg(path: Path) -> dict:
     """The config a checkpoint was trained with, migrated to today's fields, without the run's own
     resume/init flags: the defaults of a resumed run."""
     data = load_checkpoint(path)
     if not isinstance(data, dict) or "train_cfg" not in data:
         raise UserError(f"{str(path)!r} is not a training checkpoint")
-    cfg = {k: v for k, v in data["train_cfg"].items() if k not in ("resume", "init_from", "init_std")}
+    cfg = {k: v for k, v in data["train_cfg"].items() if k not in SEGMENT_FLAGS}
     task = migrate_task_cfg(cfg.get("task", {}))
     cfg["task"] = {k: v for k, v in task.items() if k != "model_sha256"}  # a record of the run, not a setting
     return cfg
@@ -101,6 +106,39 @@ def widen_history(loaded: dict, obs_dim: int) -> dict:
                 sd[name] = torch.cat([t[:, :OBS_DIM].repeat(1, extra // OBS_DIM), t], dim=1)
         out[key] = sd
     out["obs_dim"] = obs_dim
+    return out
+
+
+def critic_inputs(loaded: dict) -> int:
+    """How many inputs a checkpoint's critic reads (observation history, then the privileged state)."""
+    return int(loaded["critic_state_dict"]["mlp.0.weight"].shape[1])
+
+
+def widen_critic(loaded: dict, inputs: int) -> dict:
+    """A checkpoint's critic re-expressed on ``critic_sees_physics``'s longer privileged state of
+    ``inputs`` inputs: the physics columns come last, with zero first-layer weights, so the value is the
+    checkpoint's until training moves it. Their normalizer statistics are those of the same quantities'
+    noisy readings in the newest observation step (gyro, joint velocities, gravity) and zero mean, unit
+    std for the drawn physics, already scaled to about unit range. The optimizer state is not carried over."""
+    old = critic_inputs(loaded)
+    if inputs - old != PHYSICS_PRIVILEGED_DIM:
+        raise UserError(
+            f"the checkpoint's critic reads {old} inputs, this run's {inputs}: a critic can only be widened "
+            f"by the {PHYSICS_PRIVILEGED_DIM} inputs of --task.critic-sees-physics"
+        )
+    out = {k: v for k, v in loaded.items() if k != "optimizer_state_dict"}
+    sd = dict(loaded["critic_state_dict"])
+    w = sd["mlp.0.weight"]  # (hidden, inputs)
+    sd["mlp.0.weight"] = torch.cat([w, w.new_zeros(w.shape[0], PHYSICS_PRIVILEGED_DIM)], dim=1)
+    newest = int(loaded["obs_dim"]) - OBS_DIM  # first column of the newest observation step
+    sensed = torch.cat([torch.arange(s.start, s.stop) for s in (ANG_VEL, JOINT_VEL, GRAVITY)]) + newest
+    drawn = PHYSICS_PRIVILEGED_DIM - len(sensed)
+    for stat, fill in (("_mean", 0.0), ("_var", 1.0), ("_std", 1.0)):
+        name = f"obs_normalizer.{stat}"
+        if name in sd:
+            t = sd[name]  # (1, inputs)
+            sd[name] = torch.cat([t, t[:, sensed], t.new_full((1, drawn), fill)], dim=1)
+    out["critic_state_dict"] = sd
     return out
 
 

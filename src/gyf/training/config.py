@@ -67,6 +67,11 @@ class TrainCfg:
     """Start a new run from this checkpoint's (or policy file's) weights: fine-tuning, iteration 0."""
     init_std: float | None = None
     """With --init-from or --resume: reset the action noise to this std (default: keep the checkpoint's)."""
+    critic_warmup_iterations: int = 0
+    """This run's first N iterations update the critic alone, at ``critic_warmup_lr`` with the actor
+    held: a critic widened by ``--task.critic-sees-physics`` learns its new inputs before the policy
+    follows its advantages. Not carried over to a later --resume."""
+    critic_warmup_lr: float = 3.0e-4
 
 
 def _train_cfg_type(name: str, spec: TaskSpec) -> type[TrainCfg]:

@@ -28,7 +28,7 @@ from gyf.controllers.policy import policy_action_space
 from gyf.tasks.actions import NUM_ACTIONS, action_space_affine
 from gyf.tasks.registry import task_for
 from gyf.tasks.rl_task import RLTask
-from gyf.training.checkpoints import load_checkpoint, widen_history
+from gyf.training.checkpoints import critic_inputs, load_checkpoint, widen_critic, widen_history
 from gyf.training.config import TrainCfg, cfg_to_dict, device_resident, effective_ppo, rsl_rl_cfg, run_record
 from gyf.training.vec_env import GyfVecEnv
 
@@ -99,12 +99,20 @@ def convert_actor_action_space(actor: dict, src: str, dst: str) -> dict:
     return out
 
 
+def fit_inputs(loaded: dict, alg: PPO) -> dict:
+    """A checkpoint re-expressed on this run's inputs, where it reads fewer: a longer observation history
+    (``widen_history``), a critic that also sees the physics (``widen_critic``). Unchanged where they match."""
+    if loaded["obs_dim"] != alg.actor.obs_dim:
+        loaded = widen_history(loaded, alg.actor.obs_dim)
+    if critic_inputs(loaded) != alg.critic.obs_dim:
+        loaded = widen_critic(loaded, alg.critic.obs_dim)
+    return loaded
+
+
 def init_weights(alg: PPO, path: Path, init_std: float | None, action_space: str) -> None:
     """Actor and critic weights (with normalizers) of another run's checkpoint, its actions carried over
     into this run's action space; optimizer and iteration fresh."""
-    loaded = dict(load_checkpoint(path))  # its actor is replaced below
-    if loaded["obs_dim"] != alg.actor.obs_dim:
-        loaded = widen_history(loaded, alg.actor.obs_dim)
+    loaded = fit_inputs(dict(load_checkpoint(path)), alg)  # its actor is replaced below
     src = policy_action_space(loaded)
     loaded["actor_state_dict"] = convert_actor_action_space(loaded["actor_state_dict"], src, action_space)
     alg.load(loaded, {"actor": True, "critic": True}, strict=True)
@@ -146,17 +154,23 @@ def train(cfg: TrainCfg, show_progress: bool = True) -> TrainReport:
     # A resumed segment draws a new stream of starts, still fixed by (seed, iteration).
     env, alg = build(cfg, seed_offset=start_it)
     if loaded is not None:
-        if loaded["obs_dim"] != alg.actor.obs_dim:  # resumed on a longer observation history
-            alg.load(widen_history(loaded, alg.actor.obs_dim), {"actor": True, "critic": True}, strict=True)
-            set_learning_rate(alg, loaded["optimizer_state_dict"]["param_groups"][0]["lr"])
-        else:
+        fitted = fit_inputs(loaded, alg)
+        if fitted is loaded:
             alg.load(loaded, None, strict=True)
+        else:  # resumed on wider inputs: the optimizer starts afresh at the checkpoint's rate
+            alg.load(fitted, {"actor": True, "critic": True}, strict=True)
+            set_learning_rate(alg, loaded["optimizer_state_dict"]["param_groups"][0]["lr"])
         if cfg.init_std is not None:
             reset_std(alg, cfg.init_std)
         if cfg.ppo.schedule == "fixed":  # the configured rate, not the one the checkpoint's optimizer ended at
             set_learning_rate(alg, cfg.ppo.learning_rate)
     elif cfg.init_from is not None:
         init_weights(alg, Path(cfg.init_from), cfg.init_std, cfg.task.action_space)
+    warmup_end = start_it + cfg.critic_warmup_iterations
+    schedule, learning_rate = alg.schedule, alg.learning_rate  # what the run goes on with after the warm-up
+    if cfg.critic_warmup_iterations:
+        alg.schedule = "fixed"
+        set_learning_rate(alg, cfg.critic_warmup_lr)
     record = run_record(cfg)  # once: the model file's sha256 as the run began
     (log_dir / "config.json").write_text(json.dumps(record, indent=2) + "\n")
     writer = SummaryWriter(log_dir=str(log_dir), flush_secs=30)
@@ -205,7 +219,15 @@ def train(cfg: TrainCfg, show_progress: bool = True) -> TrainReport:
                         logs[k].append(v)
                 t1 = time.perf_counter()
                 alg.compute_returns(obs)
-            losses = alg.update()
+            if it < warmup_end:  # the critic alone: the actor (and its normalizer) as before the update
+                held = {k: v.clone() for k, v in alg.actor.state_dict().items()}
+                losses = alg.update()
+                alg.actor.load_state_dict(held)
+                if it + 1 == warmup_end:
+                    alg.schedule = schedule
+                    set_learning_rate(alg, learning_rate)
+            else:
+                losses = alg.update()
             t2 = time.perf_counter()
             it += 1
             env_steps += batch
