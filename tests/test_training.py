@@ -626,6 +626,8 @@ def test_a_run_resumed_with_a_critic_that_sees_the_physics_starts_as_its_checkpo
         state["critic_state_dict"]["mlp.0.weight"][:, :154], source["critic_state_dict"]["mlp.0.weight"]
     )
     assert state["critic_state_dict"]["mlp.0.weight"][:, 154:].abs().max() > 0
+    held_std = source["actor_state_dict"]["distribution.std_param"].mean()
+    assert (tmp_path / "progress.csv").read_text().strip().splitlines()[-1].endswith(f",{held_std:.3f}")
     saved = saved_train_cfg(warm.checkpoint)
     assert saved["task"]["critic_sees_physics"] and "critic_warmup_iterations" not in saved
     on = replace(cfg, log_dir=tmp_path / "on", resume=warm.checkpoint, critic_warmup_iterations=0)

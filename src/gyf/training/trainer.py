@@ -236,7 +236,9 @@ def train(cfg: TrainCfg, show_progress: bool = True) -> TrainReport:
             wall = wall_before + (t2 - seg_start)
             means = {k: float(np.mean(v)) for k, v in logs.items()}
             step_reward = float(np.mean(rewards))
-            std = float(alg.get_policy().output_std.detach().mean())
+            # From the parameter: the distribution's own std is that of the update's last forward pass.
+            dist = alg.get_policy().distribution
+            std = float(dist.std_param.detach().clamp(*dist.std_range).mean())
             for k, v in means.items():
                 writer.add_scalar(k, v, it)
             for k, v in losses.items():
