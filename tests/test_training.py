@@ -626,6 +626,10 @@ def test_a_run_resumed_with_a_critic_that_sees_the_physics_starts_as_its_checkpo
         state["critic_state_dict"]["mlp.0.weight"][:, :154], source["critic_state_dict"]["mlp.0.weight"]
     )
     assert state["critic_state_dict"]["mlp.0.weight"][:, 154:].abs().max() > 0
+    assert (
+        state["optimizer_state_dict"]["param_groups"][0]["lr"]
+        == source["optimizer_state_dict"]["param_groups"][0]["lr"]
+    )
     held_std = source["actor_state_dict"]["distribution.std_param"].mean()
     assert (tmp_path / "progress.csv").read_text().strip().splitlines()[-1].endswith(f",{held_std:.3f}")
     saved = saved_train_cfg(warm.checkpoint)

@@ -273,7 +273,12 @@ def train(cfg: TrainCfg, show_progress: bool = True) -> TrainReport:
             now = time.perf_counter()
             due = now - last_ckpt >= 60.0 * cfg.checkpoint_every_min
             if due or it == cfg.max_iterations or stop["requested"]:
+                warming = it < warmup_end
+                if warming:  # the checkpoint carries the rate the run goes on with, not the warm-up's
+                    set_learning_rate(alg, learning_rate)
                 save_checkpoint(log_dir / CHECKPOINT_LATEST, alg, record, it, env_steps, wall)
+                if warming:
+                    set_learning_rate(alg, cfg.critic_warmup_lr)
                 last_ckpt = now
             if stop["requested"]:
                 break
