@@ -13,7 +13,7 @@ import torch
 from tensordict import TensorDict
 
 from gyf.controllers.policy import PolicyController, load_actor
-from gyf.errors import PolicyLoadError, UserError
+from gyf.errors import ConfigError, PolicyLoadError, UserError
 from gyf.evaluation.runner import run_rollouts
 from gyf.files import sha256_file
 from gyf.policy_store import shipped_policy_path
@@ -340,6 +340,22 @@ def test_the_stance_streak_counts_unbroken_control_steps_and_restarts_with_the_e
         task.episode_step[:] = 0
         streaks.append(2 * task.step(np.zeros((2, 12))).log["Term/stable_mode_streak"])  # the mean over 2 envs
     np.testing.assert_allclose(streaks, [0.02, 0.04, 0.06, 0.0, 0.02, 0.02])
+
+
+def test_a_stance_lapse_longer_than_the_limit_ends_the_episode():
+    """Limit 0.02 s: env 0 stands, steps out for one step (kept), stands, then steps out for two (ended
+    at the second); env 1 is out of the mode from the start, never stood, so it is never ended; at the
+    default (no limit) nothing ends. A new episode forgets that its robot stood."""
+    cfg = StandingTaskCfg(env=EnvCfg(SimCfg(num_envs=2, nthread=1)), stance_lapse_limit_s=0.02)
+    task, free = StandingTask(cfg, 0), StandingTask(replace(cfg, stance_lapse_limit_s=math.inf), 0)
+    script = [[1, 0], [0, 0], [1, 0], [0, 0], [0, 0]]
+    ended = [task.stance_lapsed(np.array(m, dtype=bool)).tolist() for m in script]
+    assert ended == [[False, False]] * 4 + [[True, False]]
+    assert not any(free.stance_lapsed(np.array(m, dtype=bool)).any() for m in script)
+    task._begin(np.array([0]))
+    assert task.stance_lapsed(np.zeros(2, dtype=bool)).tolist() == [False, False]
+    with pytest.raises(ConfigError, match="stance_lapse_limit_s"):
+        replace(cfg, stance_lapse_limit_s=-1.0)
 
 
 def test_standing_task_rewards_standing_over_lying():

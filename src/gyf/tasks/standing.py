@@ -20,6 +20,7 @@ import numpy as np
 
 from gyf.errors import ConfigError
 from gyf.sim.arrays import zeros_like_ns
+from gyf.sim.batch_sim import CONTROL_DT_S
 from gyf.tasks.fall_env import EnvCfg
 from gyf.tasks.modes import STANDING, STANDING_STRAIGHT, Mode, ModeThresholds
 from gyf.tasks.observations import projected_gravity
@@ -79,9 +80,18 @@ class StandingTaskCfg(TaskCfg):
     leaning on the shins (a heel) then costs the rest of the episode (the official code ends its
     standing episodes on trunk and rear-hip contact)."""
 
+    stance_lapse_limit_s: float = math.inf
+    """Once the robot has been in the standing mode, an episode ends as a fall when it has been out of
+    the mode for longer than this: a stance that keeps stepping out of the mode (as the evaluation
+    counts it at one step) costs the rest of the episode. 0.02: two control steps out in a row."""
+
     def __post_init__(self):
         if not self.kneel_limit_n > 0:
             raise ConfigError(StandingTaskCfg, "kneel_limit_n", f"must be positive (N), got {self.kneel_limit_n}")
+        if not self.stance_lapse_limit_s >= 0:
+            raise ConfigError(
+                StandingTaskCfg, "stance_lapse_limit_s", f"must be non-negative (s), got {self.stance_lapse_limit_s}"
+            )
 
 
 class StandingTask(RLTask):
@@ -91,18 +101,31 @@ class StandingTask(RLTask):
         self.targets = (STANCES[cfg.stance],)
         super().__init__(cfg, cfg.rewards, seed)
         self._was_upright = zeros_like_ns(self.n, self.ref, self.xp.bool)
+        self._has_stood = zeros_like_ns(self.n, self.ref, self.xp.bool)
+        self._lapse_s = zeros_like_ns(self.n, self.ref)  # time out of the standing mode since it was last in it
 
     def _begin(self, ids: np.ndarray) -> None:
         super()._begin(ids)
         self._was_upright[ids] = False
+        self._has_stood[ids] = False
+        self._lapse_s[ids] = 0.0
 
     def terminated(self) -> np.ndarray:
-        """Fallen (trunk low, nose down), kneeling while nose up, or tipped back after having been upright, (n,) bool."""
+        """Fallen (trunk low, nose down), kneeling while nose up, tipped back after having been upright,
+        or out of the standing mode too long after having stood, (n,) bool."""
         s = self.env.sim
+        lapsed = self.stance_lapsed(self._goal_streak_s > 0)  # this step's streak, counted before
         forward_z = -projected_gravity(s.qpos[:, 3:7])[:, 0]
         self._was_upright |= forward_z > UPRIGHT_FORWARD_Z
         fallen = (s.qpos[:, 2] < FALLEN_HEIGHT_M) | (forward_z < NOSE_DOWN_FORWARD_Z)
         # Armed as the evaluation counts a robot standing (nose up past gx_nose_up), not only once it
         # has passed UPRIGHT_FORWARD_Z: a robot leaning forward between the two could kneel unpunished.
         kneeling = (self.step_ground_contact_n > self.cfg.kneel_limit_n) & (forward_z > ModeThresholds().gx_nose_up)
-        return fallen | kneeling | (self._was_upright & (forward_z < TIPPED_FORWARD_Z))
+        return fallen | kneeling | lapsed | (self._was_upright & (forward_z < TIPPED_FORWARD_Z))
+
+    def stance_lapsed(self, in_mode: np.ndarray) -> np.ndarray:
+        """One control step of the lapse clock: (n,) bool, in the standing mode this step -> (n,) bool,
+        out of it longer than ``stance_lapse_limit_s`` since the episode's robot last stood."""
+        self._has_stood |= in_mode
+        self._lapse_s = self.xp.where(in_mode, 0.0, self._lapse_s + CONTROL_DT_S)
+        return self._has_stood & (self._lapse_s > self.cfg.stance_lapse_limit_s + 1e-9)
