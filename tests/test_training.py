@@ -343,19 +343,26 @@ def test_the_stance_streak_counts_unbroken_control_steps_and_restarts_with_the_e
 
 
 def test_a_stance_lapse_longer_than_the_limit_ends_the_episode():
-    """Limit 0.02 s: env 0 stands, steps out for one step (kept), stands, then steps out for two (ended
-    at the second); env 1 is out of the mode from the start, never stood, so it is never ended; at the
-    default (no limit) nothing ends. A new episode forgets that its robot stood."""
-    cfg = StandingTaskCfg(env=EnvCfg(SimCfg(num_envs=2, nthread=1)), stance_lapse_limit_s=0.02)
+    """Limit 0.02 s from 0.04 s on: env 0 stands, steps out for one step (kept), stands, then steps out
+    for two (ended at the second); env 1 is out of the mode from the start and is ended at the first
+    step past 0.04 s, standing or not before (a gate on having stood was gamed: S36l). At the default
+    (no limit) nothing ends. A new episode restarts both clocks."""
+    cfg = StandingTaskCfg(
+        env=EnvCfg(SimCfg(num_envs=2, nthread=1)), stance_lapse_limit_s=0.02, stance_lapse_from_s=0.04
+    )
     task, free = StandingTask(cfg, 0), StandingTask(replace(cfg, stance_lapse_limit_s=math.inf), 0)
     script = [[1, 0], [0, 0], [1, 0], [0, 0], [0, 0]]
     ended = [task.stance_lapsed(np.array(m, dtype=bool)).tolist() for m in script]
-    assert ended == [[False, False]] * 4 + [[True, False]]
+    assert ended == [[False, False]] * 2 + [[False, True]] * 2 + [[True, True]]
     assert not any(free.stance_lapsed(np.array(m, dtype=bool)).any() for m in script)
-    task._begin(np.array([0]))
-    assert task.stance_lapsed(np.zeros(2, dtype=bool)).tolist() == [False, False]
+    task._begin(np.array([0, 1]))
+    assert [task.stance_lapsed(np.zeros(2, dtype=bool)).tolist() for _ in range(3)] == [[False, False]] * 2 + [
+        [True, True]
+    ]
     with pytest.raises(ConfigError, match="stance_lapse_limit_s"):
         replace(cfg, stance_lapse_limit_s=-1.0)
+    with pytest.raises(ConfigError, match="stance_lapse_from_s"):
+        replace(cfg, stance_lapse_from_s=-1.0)
 
 
 def test_standing_task_rewards_standing_over_lying():

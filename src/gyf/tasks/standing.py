@@ -81,9 +81,13 @@ class StandingTaskCfg(TaskCfg):
     standing episodes on trunk and rear-hip contact)."""
 
     stance_lapse_limit_s: float = math.inf
-    """Once the robot has been in the standing mode, an episode ends as a fall when it has been out of
-    the mode for longer than this: a stance that keeps stepping out of the mode (as the evaluation
-    counts it at one step) costs the rest of the episode. 0.02: two control steps out in a row."""
+    """From ``stance_lapse_from_s`` into an episode on, the episode ends as a fall once the robot has
+    been out of the standing mode for longer than this: a stance that keeps stepping out of the mode
+    (as the evaluation counts it at one step) costs the rest of the episode. 0.02: two control steps
+    out in a row."""
+    stance_lapse_from_s: float = 2.0
+    """When the lapse limit starts to apply, counted from the episode's start, whether or not the robot
+    has stood by then: gated on having stood, the limit taught a policy never to enter the mode (S36l)."""
 
     def __post_init__(self):
         if not self.kneel_limit_n > 0:
@@ -91,6 +95,10 @@ class StandingTaskCfg(TaskCfg):
         if not self.stance_lapse_limit_s >= 0:
             raise ConfigError(
                 StandingTaskCfg, "stance_lapse_limit_s", f"must be non-negative (s), got {self.stance_lapse_limit_s}"
+            )
+        if not self.stance_lapse_from_s >= 0:
+            raise ConfigError(
+                StandingTaskCfg, "stance_lapse_from_s", f"must be non-negative (s), got {self.stance_lapse_from_s}"
             )
 
 
@@ -101,18 +109,18 @@ class StandingTask(RLTask):
         self.targets = (STANCES[cfg.stance],)
         super().__init__(cfg, cfg.rewards, seed)
         self._was_upright = zeros_like_ns(self.n, self.ref, self.xp.bool)
-        self._has_stood = zeros_like_ns(self.n, self.ref, self.xp.bool)
+        self._age_s = zeros_like_ns(self.n, self.ref)  # time since the episode began
         self._lapse_s = zeros_like_ns(self.n, self.ref)  # time out of the standing mode since it was last in it
 
     def _begin(self, ids: np.ndarray) -> None:
         super()._begin(ids)
         self._was_upright[ids] = False
-        self._has_stood[ids] = False
+        self._age_s[ids] = 0.0
         self._lapse_s[ids] = 0.0
 
     def terminated(self) -> np.ndarray:
         """Fallen (trunk low, nose down), kneeling while nose up, tipped back after having been upright,
-        or out of the standing mode too long after having stood, (n,) bool."""
+        or out of the standing mode too long once the lapse limit applies, (n,) bool."""
         s = self.env.sim
         lapsed = self.stance_lapsed(self._goal_streak_s > 0)  # this step's streak, counted before
         forward_z = -projected_gravity(s.qpos[:, 3:7])[:, 0]
@@ -125,7 +133,8 @@ class StandingTask(RLTask):
 
     def stance_lapsed(self, in_mode: np.ndarray) -> np.ndarray:
         """One control step of the lapse clock: (n,) bool, in the standing mode this step -> (n,) bool,
-        out of it longer than ``stance_lapse_limit_s`` since the episode's robot last stood."""
-        self._has_stood |= in_mode
+        out of it longer than ``stance_lapse_limit_s`` with the episode past ``stance_lapse_from_s``."""
+        self._age_s = self._age_s + CONTROL_DT_S
         self._lapse_s = self.xp.where(in_mode, 0.0, self._lapse_s + CONTROL_DT_S)
-        return self._has_stood & (self._lapse_s > self.cfg.stance_lapse_limit_s + 1e-9)
+        applies = self._age_s > self.cfg.stance_lapse_from_s + 1e-9
+        return applies & (self._lapse_s > self.cfg.stance_lapse_limit_s + 1e-9)
