@@ -312,7 +312,9 @@ def test_a_device_resident_task_computes_what_the_host_one_does(backend):
         if k < 10:
             np.testing.assert_allclose(out_d.obs.numpy(), out_h.obs, rtol=1e-3, atol=1e-3)
     tol = 1e-3 if backend == "mjx-warp" else 2e-2
-    np.testing.assert_allclose(np.array(rewards_d), np.array(rewards_h), rtol=tol, atol=1e-4)
+    if backend == "mjx-warp":  # MuJoCo Warp stays within 1e-3 through the touchdown
+        np.testing.assert_allclose(out_d.obs.numpy(), out_h.obs, rtol=tol, atol=tol)
+    np.testing.assert_allclose(np.array(rewards_d), np.array(rewards_h), rtol=tol, atol=1e-5)
     assert np.abs(np.array(rewards_h)).max() > 0.01  # rewards that say something
     # On to the ball strike of the crouched starts at 1 s (step 50), on the device alone.
     launched = False

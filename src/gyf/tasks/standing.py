@@ -92,14 +92,9 @@ class StandingTaskCfg(TaskCfg):
     def __post_init__(self):
         if not self.kneel_limit_n > 0:
             raise ConfigError(StandingTaskCfg, "kneel_limit_n", f"must be positive (N), got {self.kneel_limit_n}")
-        if not self.stance_lapse_limit_s >= 0:
-            raise ConfigError(
-                StandingTaskCfg, "stance_lapse_limit_s", f"must be non-negative (s), got {self.stance_lapse_limit_s}"
-            )
-        if not self.stance_lapse_from_s >= 0:
-            raise ConfigError(
-                StandingTaskCfg, "stance_lapse_from_s", f"must be non-negative (s), got {self.stance_lapse_from_s}"
-            )
+        for name in ("stance_lapse_limit_s", "stance_lapse_from_s"):
+            if not getattr(self, name) >= 0:
+                raise ConfigError(StandingTaskCfg, name, f"must be non-negative (s), got {getattr(self, name)}")
 
 
 class StandingTask(RLTask):
@@ -109,7 +104,8 @@ class StandingTask(RLTask):
         self.targets = (STANCES[cfg.stance],)
         super().__init__(cfg, cfg.rewards, seed)
         self._was_upright = zeros_like_ns(self.n, self.ref, self.xp.bool)
-        self._age_s = zeros_like_ns(self.n, self.ref)  # time since the episode began
+        # Time since the episode began: episode_step is no such clock, the first episodes start staggered.
+        self._age_s = zeros_like_ns(self.n, self.ref)
         self._lapse_s = zeros_like_ns(self.n, self.ref)  # time out of the standing mode since it was last in it
 
     def _begin(self, ids: np.ndarray) -> None:
