@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from gyf.evaluation.runner import METRIC_KEYS, run_rollouts, write_results
+from gyf.evaluation.runner import METRIC_KEYS, _condition_shares, run_rollouts, write_results
 from gyf.sim.batch_sim import SimCfg
 from gyf.sim.command import PDCommand
 from gyf.tasks.fall_env import EnvCfg, FallEnv
@@ -108,7 +108,12 @@ def test_standup_reports_standing_success():
     r = run_rollouts("hold-regular", "standup", 2, seed=0, env_cfg=EnvCfg(SimCfg(num_envs=2)), show_progress=False)
     assert r.summary["standing_success_fraction"] == 0.0  # holding the regular pose never stands up
     assert r.summary["upright_on_hind_feet_fraction"] == 0.0
+    assert r.summary["standing_in_last_window_fraction"] == 0.0
     assert r.summary["final_mode_fraction"]["regular"] == 1.0
+    # On four feet, nose level: both hind feet are down, the front ones are not up, the nose is not up.
+    end = r.summary["standing_conditions_at_end"]
+    assert end["both_hind_feet_down"] == {"met": 1.0, "only_miss": 0.0}
+    assert end["front_feet_up"]["met"] == end["nose_up"]["met"] == 0.0
     assert r.contact_series_n.shape == (2, 12 * 50 * 4)
     assert r.summary["stance_non_foot_contact_n"] < 1.0  # on its four feet, nothing else touches
     assert r.summary["stance_under_5n_fraction"] == 1.0
@@ -118,6 +123,19 @@ def test_standup_reports_standing_success():
         "non_foot_contact_n": None,
         "under_5n_fraction": None,
     }
+
+
+def test_condition_shares_count_the_rollouts_missing_the_mode_on_one_condition_alone():
+    met = {
+        "settled": np.array([True, False, False, True]),
+        "both_hind_feet_down": np.array([True, True, False, False]),
+    }
+    ok = np.array([True, True, True, False])  # the last rollout went unstable
+    shares = _condition_shares(met, ok)
+    # Of the three stable rollouts: one meets both, one misses only settled, one misses both.
+    assert shares["settled"] == {"met": pytest.approx(1 / 3), "only_miss": pytest.approx(1 / 3)}
+    assert shares["both_hind_feet_down"] == {"met": pytest.approx(2 / 3), "only_miss": 0.0}
+    assert _condition_shares(met, np.zeros(4, dtype=bool)) == {}
 
 
 def test_standup_reports_the_non_foot_contact_a_robot_leans_on():
@@ -131,6 +149,7 @@ def test_the_standing_rollouts_stance_is_averaged_over_the_rollouts_that_stand()
     r = run_rollouts("standing", "standup", 2, seed=0, env_cfg=EnvCfg(SimCfg(num_envs=2)), show_progress=False)
     up = r.summary["stance_of_standing_rollouts"]
     assert up["rollouts"] == round(2 * r.summary["standing_success_fraction"]) == 2  # the shipped policy rises
+    assert r.summary["standing_in_last_window_fraction"] == 1.0  # the last step is in the window
     # ... onto its shins (docs/results.md): more than its feet on the ground, so not on its hind legs alone
     assert r.summary["stance_non_foot_contact_n"] > 5.0
     assert r.summary["upright_on_hind_feet_fraction"] == 0.0

@@ -129,7 +129,7 @@ def run_eval(cmd: EvalCmd) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    from gyf.evaluation.runner import METRIC_KEYS, run_rollouts, write_results
+    from gyf.evaluation.runner import METRIC_KEYS, STANDING_WINDOW_S, run_rollouts, write_results
     from gyf.tasks.scenarios import get_scenario
 
     check_names(cmd.controller, cmd.scenario)
@@ -185,6 +185,18 @@ def run_eval(cmd: EvalCmd) -> None:
             f"{100 * s['upright_on_hind_feet_fraction']:.1f} %",
             "",
         )
+        table.add_row(
+            f"... in the standing mode at some step of the last {STANDING_WINDOW_S:g} s",
+            f"{100 * s['standing_in_last_window_fraction']:.1f} %",
+            "",
+        )
+        missed = {k: v["only_miss"] for k, v in s["standing_conditions_at_end"].items() if v["only_miss"] > 0}
+        if missed:
+            table.add_row(
+                "... short of the mode at the end by one condition",
+                ", ".join(f"{k} {100 * v:.1f} %" for k, v in missed.items()),
+                "",
+            )
     table.add_row("unstable resets", str(s["unstable_resets"]), "")
     Console().print(table)
     print(f"wrote {cmd.out}/rollouts.csv, summary.json, series.npz in {s['wall_s']:.1f} s")

@@ -34,13 +34,16 @@ from gyf.sim.arrays import vec_norm
 from gyf.sim.batch_sim import CONTROL_DT_S, SUBSTEPS
 from gyf.sim.physics import kinematic_acc, paper_contact_force
 from gyf.tasks.fall_env import EnvCfg, FallEnv
-from gyf.tasks.modes import MODE_NAMES, Mode, upright_on_hind_feet
+from gyf.tasks.modes import MODE_NAMES, STANDING_CONDITIONS, Mode, upright_on_hind_feet
 from gyf.tasks.safety import METRIC_KEYS, PaperProtocolPeaks, SafetyPeaks
 from gyf.tasks.scenarios import Scenario, get_scenario
 
 STANDUP_WITHIN_S = 2.0  # standing_success: standing by then, and still standing at the end
 STANCE_WINDOW_S = 1.0  # the stance's non-foot ground contact: averaged over the last second
 STANCE_TARGET_N = 5.0  # a stance under this counts as on the hind feet alone
+# A second verdict beside the last step's: in the standing mode at some step of the closing window.
+# On two point feet the pitch is balanced by stepping, and a 20 ms instant may catch a foot up.
+STANDING_WINDOW_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -110,6 +113,7 @@ def run_rollouts(
     env = FallEnv(sc, cfg.reading(driver.history_steps), seed)
     steps = env.horizon_steps
     standup_steps = int(round(STANDUP_WITHIN_S / CONTROL_DT_S))
+    window_from = steps - int(round(STANDING_WINDOW_S / CONTROL_DT_S))
     stood_up = np.zeros(rollouts, dtype=bool)
     # Whether the robot was still on its hind feet when the disturbance came (working phase held).
     standing_at_disturbance = np.zeros(rollouts, dtype=bool)
@@ -117,6 +121,8 @@ def run_rollouts(
     paper_peaks = {k: np.full(rollouts, np.nan) for k in METRIC_KEYS}
     final_mode = np.zeros(rollouts, dtype=np.int64)
     upright_end = np.zeros(rollouts, dtype=bool)  # standup: on the hind legs at the end (a foot may be mid-step)
+    in_window = np.zeros(rollouts, dtype=bool)  # standup: in the standing mode at some step of the last 0.5 s
+    end_conditions = {name: np.zeros(rollouts, dtype=bool) for name in STANDING_CONDITIONS}  # at the last step
     unstable_all = np.zeros(rollouts, dtype=bool)
     peak_body = np.full(rollouts, -1, dtype=np.int64)
     contact = np.zeros((rollouts, steps * SUBSTEPS), dtype=np.float32)
@@ -139,6 +145,7 @@ def run_rollouts(
             bad = np.zeros(batch, dtype=bool)
             standing_by = np.zeros(batch, dtype=bool)
             falling = np.ones(batch, dtype=bool)
+            standing_late = np.zeros(batch, dtype=bool)
             if record_states:
                 qpos_all[sl, 0], ball_all[sl, 0] = env.sim.qpos[:k, :19], ~env.ball_gone[:k]
             for step in range(steps):
@@ -165,15 +172,21 @@ def run_rollouts(
                     qpos_all[sl, step + 1], ball_all[sl, step + 1] = env.sim.qpos[:k, :19], ~env.ball_gone[:k]
                 if step < standup_steps:
                     standing_by |= env.modes() == Mode.STANDING
+                if step >= window_from:
+                    standing_late |= env.modes() == Mode.STANDING
             ok = ~bad[:k]
             res, paper_res = safety.result(trunk_mass), paper.result()
             for key in METRIC_KEYS:
                 peaks[key][sl] = np.where(ok, res[key][:k], np.nan)
                 paper_peaks[key][sl] = np.where(ok, paper_res[key][:k], np.nan)
             final_mode[sl] = np.where(ok, env.modes()[:k], Mode.NONE)
-            upright_end[sl] = ok & upright_on_hind_feet(env.standing_conditions(), env.foot_contact)[:k]
+            conditions = env.standing_conditions()
+            upright_end[sl] = ok & upright_on_hind_feet(conditions, env.foot_contact)[:k]
+            for name, met in conditions.items():
+                end_conditions[name][sl] = met[:k]
             peak_body[sl] = safety.peak_body[:k]
             stood_up[sl] = standing_by[:k]
+            in_window[sl] = ok & standing_late[:k]
             unstable_all[sl] = bad[:k]
             progress.update(task, advance=k)
     wall = time.perf_counter() - t0
@@ -189,6 +202,8 @@ def run_rollouts(
         ok = ~unstable_all
         success = stood_up & (final_mode == Mode.STANDING)
         summary["standing_success_fraction"] = float(success[ok].mean()) if ok.any() else 0.0
+        window = stood_up & in_window
+        summary["standing_in_last_window_fraction"] = float(window[ok].mean()) if ok.any() else 0.0
         # The standing mode wants both hind feet down and the robot settled at the last step; on two
         # point feet the pitch is balanced by stepping. Up in time and, at the end, still on the hind
         # legs with nothing else on the ground (over the last step), whether or not a foot is mid-step:
@@ -202,6 +217,7 @@ def run_rollouts(
         # A fallen robot on its four feet adds 0 N to that mean: the share under the stance target,
         # and the same two figures over the rollouts that stand.
         summary["stance_under_5n_fraction"] = float((last[ok] < STANCE_TARGET_N).mean()) if ok.any() else None
+        summary["standing_conditions_at_end"] = _condition_shares(end_conditions, ok)
         up = success & ok
         summary["stance_of_standing_rollouts"] = {
             "rollouts": int(up.sum()),
@@ -223,6 +239,18 @@ def peak_body_fractions(peak_body: np.ndarray) -> dict[str, float]:
     idx, counts = np.unique(peak_body, return_counts=True)
     order = np.argsort(-counts, kind="stable")
     return {peak_body_name(int(idx[i])): float(counts[i] / peak_body.size) for i in order}
+
+
+def _condition_shares(met: dict[str, np.ndarray], ok: np.ndarray) -> dict[str, dict[str, float]]:
+    """Per standing condition, over the ``ok`` rollouts: the share meeting it at the last step
+    (``met``) and the share that miss the standing mode on it alone (``only_miss``)."""
+    if not ok.any():
+        return {}
+    missed = sum((~m).astype(int) for m in met.values())  # (N,) conditions unmet
+    return {
+        name: {"met": float(m[ok].mean()), "only_miss": float((~m & (missed == 1))[ok].mean())}
+        for name, m in met.items()
+    }
 
 
 def _mean_std(peaks: dict[str, np.ndarray], ok: np.ndarray) -> dict[str, dict]:
