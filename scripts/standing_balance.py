@@ -7,9 +7,10 @@ and how the hind feet step while the robot is up on them (runs S26); the time in
 second (runs S28); and how the share of successful rollouts reads under other verdicts than the
 last step's standing mode (runs S29).
 
-    python scripts/standing_balance.py CHECKPOINT [ROLLOUTS] [SEED] [SCENARIO] [quiet]
-    (default 200 rollouts, seed 3, train_standing_balance; quiet: no observation noise and no
-    domain randomization)
+    python scripts/standing_balance.py CHECKPOINT [ROLLOUTS] [SEED] [SCENARIO] [DISTURBANCES]
+    (default 200 rollouts, seed 3, train_standing_balance, all; DISTURBANCES: all, quiet (no
+    observation noise and no domain randomization), noise (the noise alone) or randomization (the
+    domain randomization alone))
 
 A rollout has fallen once, after being upright (f_z > 0.9), the trunk's forward axis tips below
 f_z = 0.5 or the trunk drops below 0.16 m (the standing task's terminations). The CoM offset is
@@ -36,14 +37,19 @@ from gyf.tasks.standing import FALLEN_HEIGHT_M, TIPPED_FORWARD_Z, UPRIGHT_FORWAR
 STEPS_PER_S = int(round(1.0 / CONTROL_DT_S))
 
 
-def balance_log(checkpoint: Path, n: int, seed: int, scenario: str, quiet: bool = False) -> dict[str, np.ndarray]:
+# Which disturbances each setting keeps on: (observation noise, domain randomization).
+DISTURBANCES = {"all": (True, True), "quiet": (False, False), "noise": (True, False), "randomization": (False, True)}
+
+
+def balance_log(checkpoint: Path, n: int, seed: int, scenario: str, disturbances: str = "all") -> dict[str, np.ndarray]:
     """Per control step (T, n): forward_z, g_z, trunk height, the CoM offset (m), horizontal speed,
     mode, distance from the start, each of the standing mode's conditions (``standing_conditions``),
     up (all of ``UP_CONDITIONS``) and ``upright_on_hind_feet``; and per control step and hind foot (T, n, 2), RR then RL: down
     (the last substep's contact, as the classifier), down at any substep, clearance (m), and the
     feet's offset from their midpoint along the back and across it (m)."""
     sc = get_scenario(scenario)
-    env_cfg = EnvCfg(SimCfg(num_envs=n), NoiseCfg(enabled=not quiet), RandomizationCfg(enabled=not quiet))
+    noise, randomization = DISTURBANCES[disturbances]
+    env_cfg = EnvCfg(SimCfg(num_envs=n), NoiseCfg(enabled=noise), RandomizationCfg(enabled=randomization))
     ctrl = scenario_driver("standing", n, sc.handover, lambda: env.active, checkpoint=checkpoint)
     env = FallEnv(sc, env_cfg.reading(ctrl.history_steps), seed=seed)
     obs = env.reset()
@@ -204,8 +210,8 @@ def verdicts_report(log: dict[str, np.ndarray]) -> None:
         print(f"    {name}: {(stood & passed).mean():.1%}")
 
 
-def main(checkpoint: Path, n: int, seed: int, scenario: str, quiet: bool) -> None:
-    log = balance_log(checkpoint, n, seed, scenario, quiet)
+def main(checkpoint: Path, n: int, seed: int, scenario: str, disturbances: str) -> None:
+    log = balance_log(checkpoint, n, seed, scenario, disturbances)
     T = len(log["mode"])
     # As the standing task ends its episodes: falls count once the robot has been upright.
     was_upright = np.maximum.accumulate(log["forward_z"] > UPRIGHT_FORWARD_Z, axis=0)
@@ -214,7 +220,8 @@ def main(checkpoint: Path, n: int, seed: int, scenario: str, quiet: bool) -> Non
     t_fall = np.where(fell, fell_at.argmax(axis=0), T)
     up, down = ~fell, np.nonzero(fell)[0]
     end = log["mode"][-1]
-    print(f"{n} rollouts of {T * CONTROL_DT_S:.0f} s of {scenario}, seed {seed}{', quiet' if quiet else ''}")
+    label = "" if disturbances == "all" else f", {disturbances}"
+    print(f"{n} rollouts of {T * CONTROL_DT_S:.0f} s of {scenario}, seed {seed}{label}")
     print(f"  end standing: {(end == Mode.STANDING).mean():.1%}; fallen: {fell.mean():.1%}", end="")
     if down.size:
         backwards = (log["g_z"][t_fall[down], down] > 0).mean()
@@ -236,7 +243,8 @@ def main(checkpoint: Path, n: int, seed: int, scenario: str, quiet: bool) -> Non
 
 
 if __name__ == "__main__":
-    if len(sys.argv) < 2 or sys.argv[5:] not in ([], ["quiet"]):
-        sys.exit("usage: python scripts/standing_balance.py CHECKPOINT [ROLLOUTS] [SEED] [SCENARIO] [quiet]")
+    usage = "usage: python scripts/standing_balance.py CHECKPOINT [ROLLOUTS] [SEED] [SCENARIO] [DISTURBANCES]"
+    if len(sys.argv) < 2 or len(sys.argv) > 6 or (len(sys.argv) == 6 and sys.argv[5] not in DISTURBANCES):
+        sys.exit(f"{usage}; DISTURBANCES is one of {', '.join(DISTURBANCES)}")
     args = sys.argv[1:] + [None] * 4
-    main(Path(args[0]), int(args[1] or 200), int(args[2] or 3), args[3] or "train_standing_balance", args[4] == "quiet")
+    main(Path(args[0]), int(args[1] or 200), int(args[2] or 3), args[3] or "train_standing_balance", args[4] or "all")
