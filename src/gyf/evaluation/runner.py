@@ -121,7 +121,7 @@ def run_rollouts(
     paper_peaks = {k: np.full(rollouts, np.nan) for k in METRIC_KEYS}
     final_mode = np.zeros(rollouts, dtype=np.int64)
     upright_end = np.zeros(rollouts, dtype=bool)  # standup: on the hind legs at the end (a foot may be mid-step)
-    in_window = np.zeros(rollouts, dtype=bool)  # standup: in the standing mode at some step of the last 0.5 s
+    in_window = np.zeros(rollouts, dtype=bool)  # standup: in the standing mode at some step of STANDING_WINDOW_S
     end_conditions = {name: np.zeros(rollouts, dtype=bool) for name in STANDING_CONDITIONS}  # at the last step
     unstable_all = np.zeros(rollouts, dtype=bool)
     peak_body = np.full(rollouts, -1, dtype=np.int64)
@@ -170,10 +170,10 @@ def run_rollouts(
                 obs = out.obs_history
                 if record_states:
                     qpos_all[sl, step + 1], ball_all[sl, step + 1] = env.sim.qpos[:k, :19], ~env.ball_gone[:k]
-                if step < standup_steps:
-                    standing_by |= env.modes() == Mode.STANDING
-                if step >= window_from:
-                    standing_late |= env.modes() == Mode.STANDING
+                if step < standup_steps or step >= window_from:
+                    standing_now = env.modes() == Mode.STANDING  # classified once for both spans
+                    standing_by |= standing_now & (step < standup_steps)
+                    standing_late |= standing_now & (step >= window_from)
             ok = ~bad[:k]
             res, paper_res = safety.result(trunk_mass), paper.result()
             for key in METRIC_KEYS:
