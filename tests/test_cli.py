@@ -24,7 +24,10 @@ def run_cli(*args):
         (["eval", "--out", "/proc/gyf-cannot-write"], "cannot write to '/proc/gyf-cannot-write'"),
         (["eval", "--no-such-flag"], "Unrecognized options"),
         (["render", "--out", "clip.gif"], "--out must end in .mp4"),
-        (["fly"], "unknown command 'fly'"),
+        (
+            ["fly"],
+            "unknown command 'fly' (choose from eval, suite, bench, render, export, ship, curves, model, deploy, train, reproduce, robustness)",
+        ),
         (
             ["eval", "--env.sim.action-delay-s", "0.013"],
             "--env.sim.action-delay-s must be a non-negative multiple of the 0.005 s",

@@ -52,10 +52,12 @@ COMMANDS: dict[str, tuple[type, Callable[[Any], None]]] = {
     "model": (ModelCmd, run_model),
     "deploy": (DeployCmd, run_deploy),
 }
+# Commands with their own dispatch (a task or planner argument, or a config class imported late).
+ROUTED = ("train", "reproduce", "robustness")
 
 
 def _usage() -> str:
-    lines = ["usage: gyf {" + ",".join(COMMANDS) + "} [--config FILE] [options]", ""]
+    lines = ["usage: gyf {" + ",".join((*COMMANDS, *ROUTED)) + "} [--config FILE] [options]", ""]
     for name, (cls, _) in COMMANDS.items():
         lines.append(f"  {name:8s} {(cls.__doc__ or '').strip()}")
     lines.append(
@@ -88,8 +90,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0 if argv else 2
     name, rest = argv[0], argv[1:]
     try:
-        if name not in COMMANDS and name not in ("train", "reproduce", "robustness"):
-            raise UserError(f"unknown command {name!r} (choose from {', '.join(COMMANDS)})")
+        if name not in COMMANDS and name not in ROUTED:
+            raise UserError(f"unknown command {name!r} (choose from {', '.join((*COMMANDS, *ROUTED))})")
         if name == "reproduce":
             from gyf.evaluation.report import ReproduceCfg
 
