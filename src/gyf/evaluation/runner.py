@@ -25,10 +25,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.progress import BarColumn, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from gyf.controllers.base import FallAware
 from gyf.controllers.handover import needs_stand_in, scenario_driver
+from gyf.progress import LoggedProgress
 from gyf.robot.go1_model import PHYSICS_DT_S, SENSED_BODIES
 from gyf.sim.arrays import vec_norm
 from gyf.sim.batch_sim import CONTROL_DT_S, SUBSTEPS
@@ -72,9 +73,9 @@ class EvalResult:
     states: RolloutStates | None = None  # with record_states only
 
 
-def rollout_progress(show: bool) -> Progress:
+def rollout_progress(show: bool) -> LoggedProgress:
     """A rich progress display counting rollouts (one bar per task)."""
-    return Progress(
+    return LoggedProgress(
         TextColumn("{task.description}"),
         BarColumn(),
         TextColumn("{task.completed}/{task.total} rollouts"),
@@ -95,7 +96,7 @@ def run_rollouts(
     working: str = "standing",
     policies: Mapping[str, Path] | None = None,
     record_states: bool = False,
-    progress: Progress | None = None,
+    progress: LoggedProgress | None = None,
 ) -> EvalResult:
     """N seeded rollouts of ``controller`` on ``scenario`` (a name or a ``Scenario``).
 

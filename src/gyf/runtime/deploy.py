@@ -8,9 +8,10 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from gyf.errors import UserError
+from gyf.progress import LoggedProgress
 from gyf.runtime.manifest import load_manifest
 from gyf.runtime.protocol import UdpRobot
 from gyf.runtime.runtime import RunResult, RuntimeCfg, run
@@ -78,11 +79,11 @@ def deploy_sim(
                 f"the simulated robot did not start: {(proc.stderr.read().strip().splitlines() or ['?'])[-1]}"
             )
         robot.robot_addr = ("127.0.0.1", int(line.rsplit(":", 1)[1]))
-        with Progress(
-            TextColumn(f"{scenario} in real time"), BarColumn(), MofNCompleteColumn(), TextColumn("rollouts"),
+        with LoggedProgress(
+            TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TextColumn("rollouts"),
             TimeElapsedColumn(), TimeRemainingColumn(), disable=not show_progress,
         ) as progress:  # fmt: skip
-            bar = progress.add_task("deploy", total=rollouts)
+            bar = progress.add_task(f"{scenario} in real time", total=rollouts)
             result = run(robot, m, cfg, log, on_episode=lambda k: progress.update(bar, completed=k))
             progress.update(bar, completed=rollouts if result.ok else progress.tasks[0].completed)
         summary, code = None, None

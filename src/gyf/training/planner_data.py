@@ -31,13 +31,14 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from gyf.controllers.guardian import dispatch
 from gyf.controllers.planner_rules import INITIAL_HEIGHT_M, NUM_SKILLS, LabelStateMachine, Skill
 from gyf.controllers.registry import make_controller
 from gyf.errors import UserError
 from gyf.files import sha256_file
+from gyf.progress import LoggedProgress
 from gyf.sim.arrays import vec_norm
 from gyf.sim.batch_sim import CONTROL_DT_S, BatchSim, SimCfg
 from gyf.sim.physics import kinematic_acc
@@ -294,8 +295,8 @@ def _collect_pass(cfg: PlannerDataCfg, sc, rollouts: int, seed: int, falling: bo
     done_rollouts: list[dict[str, np.ndarray]] = []
     ball, end = [], []
     discarded = 0
-    with Progress(
-        TextColumn("planner data" + (" (drops)" if falling else "")),
+    with LoggedProgress(
+        TextColumn("{task.description}"),
         BarColumn(),
         MofNCompleteColumn(),
         TextColumn("rollouts"),
@@ -303,7 +304,7 @@ def _collect_pass(cfg: PlannerDataCfg, sc, rollouts: int, seed: int, falling: bo
         TimeRemainingColumn(),
         disable=not show_progress,
     ) as progress:
-        bar = progress.add_task("collect", total=rollouts)
+        bar = progress.add_task("planner data" + (" (drops)" if falling else ""), total=rollouts)
         while len(done_rollouts) < rollouts:
             mode = env.modes()
             h = com_height_m(env.sim)

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from torch.nn import functional as F
 
 from gyf.controllers.guardian import Guardian, PlannerFn
@@ -33,6 +33,7 @@ from gyf.controllers.planner import PlannerNet, planner_input, planner_record
 from gyf.controllers.planner_rules import NUM_SKILLS, Skill
 from gyf.errors import UserError
 from gyf.policy_store import shipped_policy_path
+from gyf.progress import LoggedProgress
 from gyf.tasks.fall_env import FallEnv
 from gyf.tasks.scenarios import get_scenario
 from gyf.training.config import cfg_to_dict
@@ -148,7 +149,7 @@ def fit(net: PlannerNet, cfg: PlannerTrainCfg, train, val, show_progress: bool =
     gen = torch.Generator().manual_seed(cfg.seed)
     batches = math.ceil(len(x) / cfg.batch_size)
     history = []
-    with Progress(
+    with LoggedProgress(
         TextColumn("[bold]planner[/] epoch {task.fields[epoch]}"),
         BarColumn(),
         MofNCompleteColumn(),
@@ -157,7 +158,7 @@ def fit(net: PlannerNet, cfg: PlannerTrainCfg, train, val, show_progress: bool =
         TimeRemainingColumn(),
         disable=not show_progress,
     ) as progress:
-        bar = progress.add_task("fit", total=cfg.epochs * batches, epoch=1, status="")
+        bar = progress.add_task("planner", total=cfg.epochs * batches, epoch=1, status="")
         for epoch in range(1, cfg.epochs + 1):
             net.train()
             order = torch.randperm(len(x), generator=gen)

@@ -20,11 +20,12 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rsl_rl.algorithms import PPO
 from torch.utils.tensorboard import SummaryWriter
 
 from gyf.controllers.policy import policy_action_space
+from gyf.progress import LoggedProgress
 from gyf.tasks.actions import NUM_ACTIONS, action_space_affine
 from gyf.tasks.registry import task_for
 from gyf.tasks.rl_task import RLTask
@@ -193,8 +194,8 @@ def train(cfg: TrainCfg, show_progress: bool = True) -> TrainReport:
         stop["requested"] = True
 
     previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGTERM, signal.SIGINT)}
-    with Progress(
-        TextColumn("[bold]train[/] it"),
+    with LoggedProgress(
+        TextColumn("[bold]{task.description}[/]"),
         MofNCompleteColumn(),
         BarColumn(),
         TextColumn("{task.fields[status]}"),
@@ -202,7 +203,7 @@ def train(cfg: TrainCfg, show_progress: bool = True) -> TrainReport:
         TimeRemainingColumn(),
         disable=not show_progress,
     ) as progress:
-        bar = progress.add_task("train", total=cfg.max_iterations, completed=start_it, status="")
+        bar = progress.add_task("train it", total=cfg.max_iterations, completed=start_it, status="")
         while it < cfg.max_iterations:
             t0 = time.perf_counter()
             logs: dict[str, list[float]] = defaultdict(list)

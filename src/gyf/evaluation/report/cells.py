@@ -16,7 +16,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from rich.progress import Progress
 
 from gyf.controllers.handover import needs_stand_in
 from gyf.controllers.registry import policies_used
@@ -35,6 +34,7 @@ from gyf.evaluation.report.stats import (
 from gyf.evaluation.runner import EvalResult, rollout_progress, run_rollouts
 from gyf.files import sha256_file
 from gyf.policy_store import shipped_policy_path
+from gyf.progress import LoggedProgress
 from gyf.robot.go1_model import PHYSICS_DT_S
 from gyf.sim.batch_sim import CONTROL_DT_S, SUBSTEPS
 from gyf.tasks.fall_env import EnvCfg
@@ -243,7 +243,7 @@ def reduce_cell(cell: Cell, result: EvalResult) -> dict[str, np.ndarray]:
     return {k: v for name in cell.reducers for k, v in REDUCERS[name](cell, result).items()}
 
 
-def run_cell(cell: Cell, cfg: ReproduceCfg, files: dict[str, Path], key: dict, progress: Progress) -> None:
+def run_cell(cell: Cell, cfg: ReproduceCfg, files: dict[str, Path], key: dict, progress: LoggedProgress) -> None:
     """Run the cell's rollouts and write its folder; cell.json last, so an interrupted cell reruns."""
     d = cell.dir(cfg.out)
     (d / "cell.json").unlink(missing_ok=True)
