@@ -198,7 +198,10 @@ def run_eval(cmd: EvalCmd) -> None:
                 "",
             )
     table.add_row("unstable resets", str(s["unstable_resets"]), "")
-    Console().print(table)
+    console = Console()
+    if not console.is_terminal:  # a log file: wide enough that the rows' labels keep to one line
+        console = Console(width=120)
+    console.print(table)
     print(f"wrote {cmd.out}/rollouts.csv, summary.json, series.npz in {s['wall_s']:.1f} s")
 
 
