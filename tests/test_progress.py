@@ -9,7 +9,7 @@ from gyf.progress import LoggedProgress
 
 def _run(every_s: float, terminal: bool = False, disable: bool = False) -> list[str]:
     out = StringIO()
-    console = Console(file=out, force_terminal=terminal, width=200)
+    console = Console(file=out, force_terminal=terminal, width=40)  # narrower than a line: it must not wrap
     with LoggedProgress(console=console, every_s=every_s, disable=disable) as progress:
         task = progress.add_task("train it", total=10, status="")
         progress.update(task, completed=3, status="reward +0.100")

@@ -53,4 +53,5 @@ class LoggedProgress(Progress):
             + f"  elapsed {_clock(task.elapsed)}, left {_clock(task.time_remaining)}",
             highlight=False,
             markup=False,
+            soft_wrap=True,  # one line in the log, whatever the console's width
         )
