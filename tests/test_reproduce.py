@@ -11,6 +11,7 @@ from gyf.controllers.builtin import DampingController
 from gyf.controllers.planner import PlannerNet, planner_record
 from gyf.controllers.policy import ActorNet, load_actor
 from gyf.controllers.registry import make_controller, policies_used
+from gyf.evaluation.report.curves import trained_on
 from gyf.evaluation.report.paper import METHODS, PAPER_TABLE_I
 from gyf.evaluation.report.stats import (
     align_from,
@@ -290,4 +291,13 @@ def test_reproduce_end_to_end_then_resumes_with_only_the_new_cell(tmp_path, dev_
     report = (out / "report.md").read_text()
     assert "(1 cells run, 52 read from `cells/`)" in report and cell.stat().st_mtime_ns == stamp
     assert "Not run" not in report and (out / "ablation_ball3.png").stat().st_size > 100
+    assert "(its policy file records no training scenario)" in report  # the test file's train_cfg is empty
     assert re.search(rf"^\| GYF w/o transition \| {ROLLOUTS} \| {STAT} \| \d+ \|$", report, re.M)
+
+
+def test_the_ablation_section_names_the_scenario_its_policy_file_records(tmp_path):
+    path = tmp_path / "noball.pt"
+    torch.save({"train_cfg": {"task": {"scenario": "train_code_drops_noball"}}}, path)
+    assert trained_on(path) == "its policy file's last training run: `--task.scenario train_code_drops_noball`"
+    torch.save({"train_cfg": {}}, path)
+    assert trained_on(path) == "its policy file records no training scenario"

@@ -6,7 +6,7 @@ Writes ``DIR/report.md`` with, each next to the paper's numbers:
   and GYF's reduction against each baseline;
 * **phase plane**: g_z against the mean hip-thigh angle from fixed starts, GYF and Standing;
 * **contact force and torque magnitude over time**, ball at 3 m/s, GYF against the baselines;
-* **ablation** "GYF w/o transition" (transition controller trained on ``train_noball``), ball at
+* **ablation** "GYF w/o transition" (transition controller trained without ball strikes), ball at
   3 m/s after the ball has left;
 * **Table II**: the real-world release protocol (standing pose, pitched 45-135 deg) in simulation.
 
@@ -99,7 +99,7 @@ def write_report(
     methods = ("gyf", "standing", "gyf-damping", *(("damping",) if cfg.plain_damping else ()))
     t1, short_i = table_i(cfg, (*methods, *TABLE_I_EXTRA))
     t2, short_ii = table_ii(cfg, methods)
-    abl, short_abl = ablation(cfg, notes)
+    abl, short_abl = ablation(cfg, notes, files.get(ABLATION_POLICY))
     sections = [t1, phase_plane(cfg), contact_torque(cfg, methods), abl, t2]
     cell_s = cells_run_s(cfg, cells)
     short = [f"* {s}" for s in short_i + short_ii + short_abl] + [f"* ablation not run: {n}" for n in notes]

@@ -59,7 +59,7 @@ class PolicyFiles:
     recovery: Path | None = None
     planner: Path | None = None
     transition_noball: Path | None = None
-    """The ablation's transition controller (trained on train_noball); when missing its section says so."""
+    """The ablation's transition controller (trained without ball strikes); when missing its section says so."""
 
 
 @dataclass(frozen=True)

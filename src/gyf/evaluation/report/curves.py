@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from gyf.evaluation import plots
@@ -9,6 +11,7 @@ from gyf.evaluation.report.cells import ReproduceCfg, cell_dir, reduced, summary
 from gyf.evaluation.report.markdown import MODES_HEAD, md_table, modes, stat, write_csv
 from gyf.evaluation.report.paper import ABLATION_WINDOW_S, BALL3, METHODS
 from gyf.evaluation.report.stats import clearly_lower
+from gyf.policy_store import read_torch_file
 from gyf.robot.go1_model import PHYSICS_DT_S
 
 Band = tuple[np.ndarray, np.ndarray]  # mean (T,), std (T,)
@@ -85,10 +88,20 @@ def contact_torque(cfg: ReproduceCfg, methods: tuple[str, ...]) -> str:
     return "\n".join(md) + "\n"
 
 
-def ablation(cfg: ReproduceCfg, notes: list[str]) -> tuple[str, list[str]]:
-    """The ablation's section; returns markdown and, where GYF is not clearly below GYF w/o transition, that."""
+def trained_on(policy: Path) -> str:
+    """What the report says of a policy file's training starts: the scenario of its last run, as recorded."""
+    scenario = read_torch_file(policy, "policy").get("train_cfg", {}).get("task", {}).get("scenario")
+    if scenario is None:
+        return "its policy file records no training scenario"
+    return f"its policy file's last training run: `--task.scenario {scenario}`"
+
+
+def ablation(cfg: ReproduceCfg, notes: list[str], policy: Path | None) -> tuple[str, list[str]]:
+    """The ablation's section; returns markdown and, where GYF is not clearly below GYF w/o transition, that.
+
+    ``policy`` is GYF w/o transition's transition controller (None when ``notes`` say it is missing)."""
     head = ["## Ablation: GYF w/o transition, ball at 3 m/s", ""]
-    if notes:
+    if notes or policy is None:
         missing = "**Not run**: " + "; ".join(notes) + ". Nothing in this section is estimated or substituted."
         return "\n".join(head + [missing, ""]) + "\n", []
     length = int(round(ABLATION_WINDOW_S / PHYSICS_DT_S))
@@ -131,8 +144,8 @@ def ablation(cfg: ReproduceCfg, notes: list[str]) -> tuple[str, list[str]]:
     md = head + [
         "![ablation](ablation_ball3.png)",
         "",
-        "GYF w/o transition (`gyf-noball`) is the Guardian whose transition controller was trained on "
-        "`train_noball` (no ball strikes near the stable modes), everything else as GYF. As in the paper, the "
+        "GYF w/o transition (`gyf-noball`) is the Guardian whose transition controller was trained without the "
+        f"ball strikes near the stable modes ({trained_on(policy)}), everything else as GYF. As in the paper, the "
         "curves start when the ball leaves the scene (it is taken away once it no longer touches the robot, or "
         f"1 s after launch if it missed), so the strike itself is not in them; {ABLATION_WINDOW_S:.0f} s from there.",
         "",
