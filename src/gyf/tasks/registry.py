@@ -34,17 +34,7 @@ class TaskSpec:
 
 
 TASKS: dict[str, TaskSpec] = {
-    "transition": TaskSpec(
-        TransitionTask,
-        TransitionTaskCfg,
-        shipped={
-            # The ablation's "GYF w/o transition": the same task on starts without ball strikes.
-            "transition_noball": (
-                "the three training runs of the transition recipe on --task.scenario train_noball (docs/training.md, "
-                "'The ablation's transition controller'), then gyf ship --controller transition_noball"
-            ),
-        },
-    ),
+    "transition": TaskSpec(TransitionTask, TransitionTaskCfg),
     # The official code's recipe (docs/training.md, "The official recipe"): its PPO differs from ours
     # where the code's does, gamma 0.99 and an initial action std of 1 rad (facts sheet 7);
     # 2035 iterations are 200 M samples at 4096 envs x 24 steps (the official run: 3.7e8).
@@ -54,8 +44,14 @@ TASKS: dict[str, TaskSpec] = {
         shipped={
             "transition": (
                 "gyf train transition_code (2035 iterations), then 240 iterations on --task.scenario train_code_drops "
-                "(docs/training.md, 'The shipped policy'), then gyf ship --controller transition"
-            )
+                "and 180 more with --task.rewards.stable-mode-bonus 2.0 (docs/training.md, 'The shipped policy'), "
+                "then gyf ship --controller transition"
+            ),
+            # The ablation's "GYF w/o transition": the same runs on starts without ball strikes.
+            "transition_noball": (
+                "the same runs on --task.scenario train_code_noball, then train_code_drops_noball (docs/training.md, "
+                "'The ablation's transition controller'), then gyf ship --controller transition_noball"
+            ),
         },
         init_std=1.0,
         gamma=0.99,
