@@ -11,6 +11,7 @@ from gyf.controllers.builtin import DampingController
 from gyf.controllers.planner import PlannerNet, planner_record
 from gyf.controllers.policy import ActorNet, load_actor
 from gyf.controllers.registry import make_controller, policies_used
+from gyf.evaluation.report.cells import SECTIONS, ReproduceCfg, plan_cells
 from gyf.evaluation.report.curves import trained_on
 from gyf.evaluation.report.paper import METHODS, PAPER_TABLE_I
 from gyf.evaluation.report.stats import (
@@ -243,7 +244,7 @@ def test_reproduce_end_to_end_then_resumes_with_only_the_new_cell(tmp_path, dev_
     assert r.returncode == 0, r.stderr
     assert "ablation not run" in r.stderr and "absent.pt" in r.stderr
     report = (out / "report.md").read_text()
-    assert "**Not run**: policy file" in report and "absent.pt" in report and "train_noball" in report
+    assert "**Not run**: policy file" in report and "absent.pt" in report and "train_code_noball" in report
     for f in (
         "phase_plane.png",
         "contact_torque_ball3.png",
@@ -294,6 +295,21 @@ def test_reproduce_end_to_end_then_resumes_with_only_the_new_cell(tmp_path, dev_
     assert "(its policy file records no training scenario)" in report  # the test file's train_cfg is empty
     assert re.search(rf"^\| GYF w/o transition \| {ROLLOUTS} \| {STAT} \| \d+ \|$", report, re.M)
 
+    # The ablation alone: its two cells are read back, and the report holds that section only.
+    r = _gyf(
+        *common,
+        *policies,
+        "--policies.transition-noball",
+        str(dev_policies["transition_noball"]),
+        "--sections",
+        "ablation",
+    )
+    assert r.returncode == 0, r.stderr
+    only = (out / "report.md").read_text()
+    assert "(0 cells run, 2 read from `cells/`)" in only and "* sections: ablation (of 5)" in only
+    assert "## Ablation" in only and "## Table" not in only and "## Phase plane" not in only
+    assert re.search(rf"^\| GYF w/o transition \| {ROLLOUTS} \| {STAT} \| \d+ \|$", only, re.M)
+
 
 def test_the_ablation_section_names_the_scenario_its_policy_file_records(tmp_path):
     path = tmp_path / "noball.pt"
@@ -301,3 +317,26 @@ def test_the_ablation_section_names_the_scenario_its_policy_file_records(tmp_pat
     assert trained_on(path) == "its policy file's last training run: `--task.scenario train_code_drops_noball`"
     torch.save({"train_cfg": {}}, path)
     assert trained_on(path) == "its policy file records no training scenario"
+
+
+def test_sections_plan_only_their_cells_and_unknown_ones_are_refused(tmp_path):
+    def planned(*sections):
+        cells = plan_cells(ReproduceCfg(sections=sections), ablation=True)
+        return [(c.controller, c.scenario.name) for c in cells]
+
+    assert len(planned(*SECTIONS)) == 53
+    assert planned("ablation") == [("gyf", "ball3"), ("gyf-noball", "ball3")]
+    both = planned("contact_torque", "ablation")  # the ball-3 GYF cell serves both, once
+    assert both == [
+        ("gyf", "ball3"),
+        ("standing", "ball3"),
+        ("gyf-damping", "ball3"),
+        ("damping", "ball3"),
+        ("gyf-noball", "ball3"),
+    ]
+    assert len(planned("table_ii")) == 4 * len(RELEASE_PITCHES_DEG)
+    r = _gyf("reproduce", "--sections", "table_iii", "--out", str(tmp_path / "rep"))
+    assert r.returncode == 2 and r.stderr.strip().splitlines() == [
+        "gyf reproduce: error: --sections: unknown section 'table_iii' (choose from table_i, phase_plane, "
+        "contact_torque, ablation, table_ii)"
+    ]

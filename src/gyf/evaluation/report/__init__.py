@@ -37,6 +37,7 @@ import torch
 from gyf.errors import UserError
 from gyf.evaluation.report.cells import (
     ABLATION_POLICY,
+    SECTIONS,
     Cell,
     ReproduceCfg,
     cells_run_s,
@@ -97,12 +98,20 @@ def write_report(
     ran: int,
 ) -> Path:
     methods = ("gyf", "standing", "gyf-damping", *(("damping",) if cfg.plain_damping else ()))
-    t1, short_i = table_i(cfg, (*methods, *TABLE_I_EXTRA))
-    t2, short_ii = table_ii(cfg, methods)
-    abl, short_abl = ablation(cfg, notes, files.get(ABLATION_POLICY))
-    sections = [t1, phase_plane(cfg), contact_torque(cfg, methods), abl, t2]
+    writers = {
+        "table_i": lambda: table_i(cfg, (*methods, *TABLE_I_EXTRA)),
+        "phase_plane": lambda: (phase_plane(cfg), []),
+        "contact_torque": lambda: (contact_torque(cfg, methods), []),
+        "ablation": lambda: ablation(cfg, notes, files.get(ABLATION_POLICY)),
+        "table_ii": lambda: table_ii(cfg, methods),
+    }
+    written = {name: writers[name]() for name in SECTIONS if name in cfg.sections}  # (markdown, shortfalls)
+    sections = [md for md, _ in written.values()]
     cell_s = cells_run_s(cfg, cells)
-    short = [f"* {s}" for s in short_i + short_ii + short_abl] + [f"* ablation not run: {n}" for n in notes]
+    short = [f"* {s}" for _, shortfalls in written.values() for s in shortfalls]
+    if "ablation" in written:
+        short += [f"* ablation not run: {n}" for n in notes]
+    only = [] if set(cfg.sections) == set(SECTIONS) else [f"* sections: {', '.join(written)} (of {len(SECTIONS)})"]
     head = [
         "# Guardians as You Fall: the paper's experiments in simulation",
         "",
@@ -110,6 +119,7 @@ def write_report(
         "",
         f"* rollouts per cell: **{cfg.rollouts}**, seed {cfg.seed}, {cfg.envs} environments per batch, "
         f"MuJoCo threads {cfg.threads}",
+        *only,
         *([f"* robot model: {model_name(cfg.model)}, not gyf's"] if cfg.model else []),
         f"* wall-clock of this invocation: {wall_s:.0f} s ({ran} cells run, {len(cells) - ran} read from `cells/`); "
         f"the cells' own run times add up to {cell_s:.0f} s",
@@ -119,7 +129,10 @@ def write_report(
         _method_notes(cfg),
         "## Where we fall short of the paper",
         "",
-        *(short or ["* nowhere in Table I's reductions or Table II's ordering"]),
+        *(
+            short
+            or ["* nowhere in the sections' comparisons (Table I's reductions, the ablation, Table II's ordering)"]
+        ),
         "",
     ]
     out = cfg.out / "report.md"
@@ -132,7 +145,13 @@ def reproduce(cfg: ReproduceCfg, command: str, show_progress: bool = True) -> Pa
     for name in ("rollouts", "envs", "threads", "torch_threads"):
         if getattr(cfg, name) <= 0:
             raise UserError(f"--{name.replace('_', '-')} must be positive, got {getattr(cfg, name)}")
+    unknown = [s for s in cfg.sections if s not in SECTIONS]
+    if unknown or not cfg.sections:
+        given = f"unknown section {unknown[0]!r}" if unknown else "no section given"
+        raise UserError(f"--sections: {given} (choose from {', '.join(SECTIONS)})")
     files, notes = resolve_policies(cfg.policies)
+    if "ablation" not in cfg.sections:
+        notes = []
     for n in notes:
         print(f"gyf reproduce: ablation not run: {n}", file=sys.stderr)
     hashes = {n: sha256_file(p) for n, p in files.items()}

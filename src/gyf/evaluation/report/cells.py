@@ -45,6 +45,8 @@ from gyf.tasks.starts import PHASE_STARTS, RELEASE_PITCHES_DEG
 CELL_FORMAT = 3  # raised when what a cell stores changes, so old caches rerun
 REQUIRED_POLICIES = ("standing", "transition", "recovery", "planner")
 ABLATION_POLICY = "transition_noball"
+# The report's sections, in its order.
+SECTIONS = ("table_i", "phase_plane", "contact_torque", "ablation", "table_ii")
 # How each policy file is made (the first thing a user sees when one is missing).
 PRODUCED_BY = {**SHIPPED_POLICIES, "planner": "gyf train planner --ship"}
 
@@ -81,6 +83,9 @@ class ReproduceCfg:
     """Also run the built-in damping controller taking over at the scenario's handover (a second Damping row)."""
     model: Path | None = None
     """Another Go1's MJCF to simulate instead of gyf's model (its sha256 is part of each cell's key)."""
+    sections: tuple[str, ...] = SECTIONS
+    """The sections to run and write (table_i, phase_plane, contact_torque, ablation, table_ii): a subset runs
+    only their cells, e.g. ``--sections ablation`` for the ablation alone at another seed."""
 
 
 def resolve_policies(files: PolicyFiles) -> tuple[dict[str, Path], list[str]]:
@@ -149,25 +154,33 @@ def cell_dir(out: Path, controller: str, scenario: str, condition: tuple[str, fl
 
 
 def plan_cells(cfg: ReproduceCfg, ablation: bool) -> list[Cell]:
-    """Every cell the report needs, each once (the ball-3 GYF cell serves two figures)."""
+    """Every cell that ``cfg.sections`` need, each once (the ball-3 GYF cell serves two figures)."""
     baselines = ("standing", "gyf-damping", *(("damping",) if cfg.plain_damping else ()))
+    wanted = set(cfg.sections)
 
     def scenario(name: str) -> Scenario:
         return get_scenario(name, cfg.model)
 
-    cells = [
-        Cell(c, scenario(sc), paper_protocol=True)
-        for sc in TABLE_I_SCENARIOS
-        for c in ("gyf", *baselines, *TABLE_I_EXTRA)
-    ]
-    cells += [
-        Cell(c, scenario(name), True, reducers=("phase",))
-        for name, _ in PHASE_STARTS.values()
-        for c in PHASE_CONTROLLERS
-    ]
-    ball3 = ("gyf", *baselines, *(("gyf-noball",) if ablation else ()))
+    cells = []
+    if "table_i" in wanted:
+        cells += [
+            Cell(c, scenario(sc), paper_protocol=True)
+            for sc in TABLE_I_SCENARIOS
+            for c in ("gyf", *baselines, *TABLE_I_EXTRA)
+        ]
+    if "phase_plane" in wanted:
+        cells += [
+            Cell(c, scenario(name), True, reducers=("phase",))
+            for name, _ in PHASE_STARTS.values()
+            for c in PHASE_CONTROLLERS
+        ]
+    ball3 = {
+        **dict.fromkeys(("gyf", *baselines) if "contact_torque" in wanted else ()),
+        **dict.fromkeys(("gyf", "gyf-noball") if ablation and "ablation" in wanted else ()),
+    }
     cells += [Cell(c, scenario(BALL3), True, reducers=("phase", "ball3")) for c in ball3]
-    cells += [Cell(c, scenario(f"release{a}")) for a in RELEASE_PITCHES_DEG for c in ("gyf", *baselines)]
+    if "table_ii" in wanted:
+        cells += [Cell(c, scenario(f"release{a}")) for a in RELEASE_PITCHES_DEG for c in ("gyf", *baselines)]
     return cells
 
 
