@@ -308,6 +308,7 @@ def test_reproduce_end_to_end_then_resumes_with_only_the_new_cell(tmp_path, dev_
     only = (out / "report.md").read_text()
     assert "(0 cells run, 2 read from `cells/`)" in only and "* sections: ablation (of 5)" in only
     assert "## Ablation" in only and "## Table" not in only and "## Phase plane" not in only
+    assert "* nowhere in the ablation" in only or "* ablation: GYF's peak contact force" in only
     assert re.search(rf"^\| GYF w/o transition \| {ROLLOUTS} \| {STAT} \| \d+ \|$", only, re.M)
 
 

@@ -56,6 +56,9 @@ from gyf.files import sha256_file
 
 __all__ = ["ReproduceCfg", "reproduce", "resolve_policies"]
 
+# What each section compares with the paper, for the shortfalls' summary.
+COMPARED = {"table_i": "Table I's reductions", "ablation": "the ablation", "table_ii": "Table II's ordering"}
+
 
 def _method_notes(cfg: ReproduceCfg) -> str:
     lines = [
@@ -129,10 +132,7 @@ def write_report(
         _method_notes(cfg),
         "## Where we fall short of the paper",
         "",
-        *(
-            short
-            or ["* nowhere in the sections' comparisons (Table I's reductions, the ablation, Table II's ordering)"]
-        ),
+        *(short or [f"* nowhere in {' or '.join(COMPARED[n] for n in written if n in COMPARED) or 'these sections'}"]),
         "",
     ]
     out = cfg.out / "report.md"
