@@ -26,3 +26,8 @@ def read_torch_file(path: Path, kind: str):
         return torch.load(path, weights_only=False, map_location="cpu")
     except Exception as e:  # noqa: BLE001 - any unreadable file is reported the same way
         raise PolicyLoadError(f"cannot read {kind} file {str(path)!r}: {e}") from None
+
+
+def recorded_task(data: dict) -> dict:
+    """The task config a policy file or checkpoint records (``train_cfg.task``); {} where it records none."""
+    return data.get("train_cfg", {}).get("task", {})

@@ -14,7 +14,7 @@ import torch
 from torch import nn
 
 from gyf.errors import PolicyLoadError
-from gyf.policy_store import read_torch_file
+from gyf.policy_store import read_torch_file, recorded_task
 from gyf.sim.command import PDCommand
 from gyf.tasks.actions import NUM_ACTIONS, joint_target_map
 from gyf.tasks.observations import HISTORY, MAX_HISTORY, OBS_DIM, history_tail
@@ -89,7 +89,7 @@ def load_actor(path: Path) -> tuple[ActorNet, dict]:
 
 def policy_action_space(info: dict) -> str:
     """The action space a policy was trained in (``tasks/actions.py``); older files are ``half_range``."""
-    return info.get("train_cfg", {}).get("task", {}).get("action_space", "half_range")
+    return recorded_task(info).get("action_space", "half_range")
 
 
 class PolicyController:

@@ -39,7 +39,7 @@ from gyf.evaluation.report.markdown import md_table, write_csv
 from gyf.evaluation.report.paper import METHODS
 from gyf.evaluation.report.stats import clearly_lower
 from gyf.files import sha256_file
-from gyf.policy_store import read_torch_file
+from gyf.policy_store import read_torch_file, recorded_task
 from gyf.robot.go1_model import SceneCfg
 from gyf.sim.batch_sim import SimCfg
 from gyf.sim.randomization import NOMINAL_FRICTION, RandomizationCfg
@@ -107,7 +107,7 @@ def _from_record(cls: type, record: dict):
 
 def trained_world(policy: Path) -> Trained:
     """The world policy file ``policy`` was trained in."""
-    task = migrate_task_cfg(read_torch_file(policy, "policy").get("train_cfg", {}).get("task", {}))
+    task = migrate_task_cfg(recorded_task(read_torch_file(policy, "policy")))
     env = task["env"]
     scenario = task.get("scenario", TaskCfg.scenario)
     return Trained(

@@ -112,8 +112,7 @@ def write_report(
     sections = [md for md, _ in written.values()]
     cell_s = cells_run_s(cfg, cells)
     short = [f"* {s}" for _, shortfalls in written.values() for s in shortfalls]
-    if "ablation" in written:
-        short += [f"* ablation not run: {n}" for n in notes]
+    short += [f"* ablation not run: {n}" for n in notes]  # empty unless the ablation section is written
     only = [] if set(cfg.sections) == set(SECTIONS) else [f"* sections: {', '.join(written)} (of {len(SECTIONS)})"]
     head = [
         "# Guardians as You Fall: the paper's experiments in simulation",

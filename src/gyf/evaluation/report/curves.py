@@ -11,7 +11,7 @@ from gyf.evaluation.report.cells import ReproduceCfg, cell_dir, reduced, summary
 from gyf.evaluation.report.markdown import MODES_HEAD, md_table, modes, stat, write_csv
 from gyf.evaluation.report.paper import ABLATION_WINDOW_S, BALL3, METHODS
 from gyf.evaluation.report.stats import clearly_lower
-from gyf.policy_store import read_torch_file
+from gyf.policy_store import read_torch_file, recorded_task
 from gyf.robot.go1_model import PHYSICS_DT_S
 
 Band = tuple[np.ndarray, np.ndarray]  # mean (T,), std (T,)
@@ -90,7 +90,7 @@ def contact_torque(cfg: ReproduceCfg, methods: tuple[str, ...]) -> str:
 
 def trained_on(policy: Path) -> str:
     """What the report says of a policy file's training starts: the scenario of its last run, as recorded."""
-    scenario = read_torch_file(policy, "policy").get("train_cfg", {}).get("task", {}).get("scenario")
+    scenario = recorded_task(read_torch_file(policy, "policy")).get("scenario")
     if scenario is None:
         return "its policy file records no training scenario"
     return f"its policy file's last training run: `--task.scenario {scenario}`"
@@ -101,7 +101,7 @@ def ablation(cfg: ReproduceCfg, notes: list[str], policy: Path | None) -> tuple[
 
     ``policy`` is GYF w/o transition's transition controller (None when ``notes`` say it is missing)."""
     head = ["## Ablation: GYF w/o transition, ball at 3 m/s", ""]
-    if notes or policy is None:
+    if policy is None:
         missing = "**Not run**: " + "; ".join(notes) + ". Nothing in this section is estimated or substituted."
         return "\n".join(head + [missing, ""]) + "\n", []
     length = int(round(ABLATION_WINDOW_S / PHYSICS_DT_S))
