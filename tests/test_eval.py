@@ -109,6 +109,7 @@ def test_standup_reports_standing_success():
     assert r.summary["standing_success_fraction"] == 0.0  # holding the regular pose never stands up
     assert r.summary["upright_on_hind_feet_fraction"] == 0.0
     assert r.summary["standing_in_last_window_fraction"] == 0.0
+    assert r.summary["fall_rule_spike_fraction"] == 0.0  # at rest on four feet the trunk never jolts
     assert r.summary["final_mode_fraction"]["regular"] == 1.0
     # On four feet, nose level: both hind feet are down, the front ones are not up, the nose is not up.
     end = r.summary["standing_conditions_at_end"]

@@ -129,7 +129,8 @@ def run_eval(cmd: EvalCmd) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    from gyf.evaluation.runner import METRIC_KEYS, STANDING_WINDOW_S, run_rollouts, write_results
+    from gyf.controllers.planner_rules import FALL_ACC_M_S2
+    from gyf.evaluation.runner import METRIC_KEYS, STANDING_WINDOW_S, STANDUP_WITHIN_S, run_rollouts, write_results
     from gyf.tasks.scenarios import get_scenario
 
     check_names(cmd.controller, cmd.scenario)
@@ -188,6 +189,11 @@ def run_eval(cmd: EvalCmd) -> None:
         table.add_row(
             f"... in the standing mode at some step of the last {STANDING_WINDOW_S:g} s",
             f"{100 * s['standing_in_last_window_fraction']:.1f} %",
+            "",
+        )
+        table.add_row(
+            f"trunk |a| past the planner's fall rule ({FALL_ACC_M_S2:g} m/s²) after {STANDUP_WITHIN_S:g} s",
+            f"{100 * s['fall_rule_spike_fraction']:.1f} %",
             "",
         )
         missed = {k: v["only_miss"] for k, v in s["standing_conditions_at_end"].items() if v["only_miss"] > 0}

@@ -28,6 +28,7 @@ from enum import IntEnum
 import numpy as np
 
 from gyf.sim.arrays import vec_norm
+from gyf.sim.physics import kinematic_acc
 from gyf.tasks.modes import Mode, ModeThresholds
 from gyf.tasks.observations import ANG_VEL, FOOT_CONTACT, GRAVITY, OBS_DIM
 
@@ -45,8 +46,8 @@ NUM_SKILLS = 3
 # EnvCfg defaults) on robots in the standing pose, launched after 0.1 s while PD still held
 # them upright: every first contact peaked at 34-200 m/s^2 within 3 steps, while before the
 # ball |a| stayed below 10 (settling from 1 mm up; free fall reads 9.8). 30 m/s^2 (about 3 g)
-# sits between the two. A balancing working policy's own stance was not measurable yet: the
-# data statistics count falls without a ball, which a too-low threshold would show as.
+# sits between the two. A working policy on its point feet jolts its trunk past it at some
+# touchdowns (``gyf eval --scenario standup`` reports the share of rollouts that do: ``fall_rule_spike_fraction``).
 FALL_ACC_M_S2 = 30.0
 # Whole-body CoM height (m). Nominal poses (``Kinematics.robot_com``): standing 0.45, regular
 # and reversed 0.30; 0.375 lies midway, so every fall that ends in a flat mode passes it before
@@ -57,6 +58,12 @@ LOW_HEIGHT_M = 0.375
 SETTLE_STEPS = 10
 # The Guardian's previous height estimate before its first step: the regular mode's CoM height.
 INITIAL_HEIGHT_M = 0.30
+
+
+def trunk_peak_acc(base_acc_w: np.ndarray) -> np.ndarray:
+    """Peak kinematic |a| of the trunk over a control step's substeps (m/s²), the quantity the fall
+    rule compares with ``FALL_ACC_M_S2``: (n, S, 3) accelerometer readings (a - g) -> (n,)."""
+    return vec_norm(kinematic_acc(base_acc_w)).max(axis=1)
 
 
 def update_cmd(

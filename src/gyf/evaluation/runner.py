@@ -29,6 +29,7 @@ from rich.progress import BarColumn, TextColumn, TimeElapsedColumn, TimeRemainin
 
 from gyf.controllers.base import FallAware
 from gyf.controllers.handover import needs_stand_in, scenario_driver
+from gyf.controllers.planner_rules import FALL_ACC_M_S2, trunk_peak_acc
 from gyf.progress import LoggedProgress
 from gyf.robot.go1_model import PHYSICS_DT_S, SENSED_BODIES
 from gyf.sim.arrays import vec_norm
@@ -123,6 +124,7 @@ def run_rollouts(
     final_mode = np.zeros(rollouts, dtype=np.int64)
     upright_end = np.zeros(rollouts, dtype=bool)  # standup: on the hind legs at the end (a foot may be mid-step)
     in_window = np.zeros(rollouts, dtype=bool)  # standup: in the standing mode at some step of STANDING_WINDOW_S
+    spiked = np.zeros(rollouts, dtype=bool)  # standup: the trunk's |a| passed the fall rule after 2 s
     end_conditions = {name: np.zeros(rollouts, dtype=bool) for name in STANDING_CONDITIONS}  # at the last step
     unstable_all = np.zeros(rollouts, dtype=bool)
     peak_body = np.full(rollouts, -1, dtype=np.int64)
@@ -147,6 +149,7 @@ def run_rollouts(
             standing_by = np.zeros(batch, dtype=bool)
             falling = np.ones(batch, dtype=bool)
             standing_late = np.zeros(batch, dtype=bool)
+            spike = np.zeros(batch, dtype=bool)
             if record_states:
                 qpos_all[sl, 0], ball_all[sl, 0] = env.sim.qpos[:k, :19], ~env.ball_gone[:k]
             for step in range(steps):
@@ -171,6 +174,8 @@ def run_rollouts(
                 obs = out.obs_history
                 if record_states:
                     qpos_all[sl, step + 1], ball_all[sl, step + 1] = env.sim.qpos[:k, :19], ~env.ball_gone[:k]
+                if scenario == "standup" and step >= standup_steps:
+                    spike |= trunk_peak_acc(r.base_acc_w) > FALL_ACC_M_S2
                 if step < standup_steps or step >= window_from:
                     standing_now = env.modes() == Mode.STANDING  # classified once for both spans
                     standing_by |= standing_now & (step < standup_steps)
@@ -188,6 +193,7 @@ def run_rollouts(
             peak_body[sl] = safety.peak_body[:k]
             stood_up[sl] = standing_by[:k]
             in_window[sl] = ok & standing_late[:k]
+            spiked[sl] = spike[:k]
             unstable_all[sl] = bad[:k]
             progress.update(task, advance=k)
     wall = time.perf_counter() - t0
@@ -219,6 +225,9 @@ def run_rollouts(
         # and the same two figures over the rollouts that stand.
         summary["stance_under_5n_fraction"] = float((last[ok] < STANCE_TARGET_N).mean()) if ok.any() else None
         summary["standing_conditions_at_end"] = _condition_shares(end_conditions, ok)
+        # A Guardian's planner reads a trunk jolt past FALL_ACC_M_S2 as a fall: a working policy whose
+        # own stance jolts its trunk that hard hands over to the transition controller unprovoked.
+        summary["fall_rule_spike_fraction"] = float(spiked[ok].mean()) if ok.any() else 0.0
         up = success & ok
         summary["stance_of_standing_rollouts"] = {
             "rollouts": int(up.sum()),

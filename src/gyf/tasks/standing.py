@@ -64,6 +64,9 @@ class StandingRewardScales:
     smooth_action_rate: float = -0.01
     # Off in the shipped policy, which kneels on its calves (docs/results.md): the stance's own cost.
     safety_ground_contact: float = 0.0
+    # Off by default: A/B run S41a. A point-footed stance jolts the trunk at each touchdown, and the
+    # planner's rule reads a 3 g spike as a fall.
+    safety_base_acc: float = 0.0
 
 
 @dataclass(frozen=True)
