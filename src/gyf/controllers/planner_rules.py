@@ -46,8 +46,8 @@ NUM_SKILLS = 3
 # EnvCfg defaults) on robots in the standing pose, launched after 0.1 s while PD still held
 # them upright: every first contact peaked at 34-200 m/s^2 within 3 steps, while before the
 # ball |a| stayed below 10 (settling from 1 mm up; free fall reads 9.8). 30 m/s^2 (about 3 g)
-# sits between the two. A working policy on its point feet jolts its trunk past it at some
-# touchdowns (``gyf eval --scenario standup`` reports the share of rollouts that do: ``fall_rule_spike_fraction``).
+# sits between the two. A working policy on its point feet passes it where it catches itself on
+# a front foot (``gyf eval --scenario standup`` reports the share of rollouts: ``fall_rule_spike_fraction``).
 FALL_ACC_M_S2 = 30.0
 # Whole-body CoM height (m). Nominal poses (``Kinematics.robot_com``): standing 0.45, regular
 # and reversed 0.30; 0.375 lies midway, so every fall that ends in a flat mode passes it before

@@ -64,8 +64,8 @@ class StandingRewardScales:
     smooth_action_rate: float = -0.01
     # Off in the shipped policy, which kneels on its calves (docs/results.md): the stance's own cost.
     safety_ground_contact: float = 0.0
-    # Off by default: A/B run S41a. A point-footed stance jolts the trunk at each touchdown, and the
-    # planner's rule reads a 3 g spike as a fall.
+    # Off by default: A/B run S41a. A stance that catches itself on a front foot jolts the trunk
+    # past the planner's 3 g fall rule.
     safety_base_acc: float = 0.0
 
 
