@@ -17,10 +17,11 @@ from pathlib import Path
 import numpy as np
 
 from gyf.controllers.handover import scenario_driver
-from gyf.controllers.planner_rules import FALL_ACC_M_S2, trunk_peak_acc
+from gyf.controllers.planner_rules import FALL_ACC_M_S2
 from gyf.evaluation.runner import STANDUP_WITHIN_S
 from gyf.sim.arrays import vec_norm
 from gyf.sim.batch_sim import CONTROL_DT_S, SimCfg
+from gyf.sim.physics import kinematic_acc, peak_acc_magnitude
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.scenarios import get_scenario
 
@@ -44,7 +45,7 @@ def jolt_log(checkpoint: Path, n: int, seed: int) -> dict[str, np.ndarray]:
         obs = out.obs_history
         feet = env.foot_contact  # (n, 4) FR FL RR RL
         if step >= rise:
-            log["acc"].append(trunk_peak_acc(out.record.base_acc_w))
+            log["acc"].append(peak_acc_magnitude(kinematic_acc(out.record.base_acc_w)))
             log["front_down"].append(feet[:, :2].any(axis=1))
             log["non_foot_touch"].append(
                 vec_norm(out.record.ground_contact_w).sum(axis=-1).max(axis=1) > GROUND_TOUCH_N

@@ -26,12 +26,12 @@ from gyf.controllers.planner_rules import (
     LabelStateMachine,
     Skill,
     reversed_in_obs,
-    trunk_peak_acc,
     update_cmd,
 )
 from gyf.errors import UserError
 from gyf.sim.batch_sim import SimCfg
 from gyf.sim.command import PDCommand
+from gyf.sim.physics import kinematic_acc, peak_acc_magnitude
 from gyf.sim.randomization import RandomizationCfg
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.modes import REGULAR, Mode
@@ -111,14 +111,14 @@ def test_label_machine_regular_start_does_not_end_a_rollout_and_a_small_knock_is
     assert (sigma == Skill.WORKING).all() and (cmd == 0).all() and not done.any()
 
 
-def test_trunk_peak_acc_removes_gravity_and_takes_the_substeps_peak():
+def test_the_fall_rule_reads_the_trunk_acceleration_without_gravity_at_the_substeps_peak():
     """An accelerometer at rest reads -g (|a| = 0), in free fall 0 (|a| = g); a 31 m/s² substep passes the rule."""
     g = 9.81
     rest = np.tile([0.0, 0.0, g], (4, 1))  # a - g with a = 0 (gravity along -z)
     free_fall = np.zeros((4, 3))
     jolt = rest.copy()
     jolt[2, 0] = 31.0  # one substep of 31 m/s² forward
-    peak = trunk_peak_acc(np.stack([rest, free_fall, jolt]))  # (3 environments, 4 substeps, 3)
+    peak = peak_acc_magnitude(kinematic_acc(np.stack([rest, free_fall, jolt])))  # (3 environments, 4 substeps, 3)
     np.testing.assert_allclose(peak, [0.0, g, 31.0], atol=0.01)
     assert list(peak > FALL_ACC_M_S2) == [False, False, True]
 

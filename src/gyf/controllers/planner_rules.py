@@ -28,7 +28,6 @@ from enum import IntEnum
 import numpy as np
 
 from gyf.sim.arrays import vec_norm
-from gyf.sim.physics import kinematic_acc
 from gyf.tasks.modes import Mode, ModeThresholds
 from gyf.tasks.observations import ANG_VEL, FOOT_CONTACT, GRAVITY, OBS_DIM
 
@@ -58,12 +57,6 @@ LOW_HEIGHT_M = 0.375
 SETTLE_STEPS = 10
 # The Guardian's previous height estimate before its first step: the regular mode's CoM height.
 INITIAL_HEIGHT_M = 0.30
-
-
-def trunk_peak_acc(base_acc_w: np.ndarray) -> np.ndarray:
-    """Peak kinematic |a| of the trunk over a control step's substeps (m/s²), the quantity the fall
-    rule compares with ``FALL_ACC_M_S2``: (n, S, 3) accelerometer readings (a - g) -> (n,)."""
-    return vec_norm(kinematic_acc(base_acc_w)).max(axis=1)
 
 
 def update_cmd(

@@ -29,12 +29,12 @@ from rich.progress import BarColumn, TextColumn, TimeElapsedColumn, TimeRemainin
 
 from gyf.controllers.base import FallAware
 from gyf.controllers.handover import needs_stand_in, scenario_driver
-from gyf.controllers.planner_rules import FALL_ACC_M_S2, trunk_peak_acc
+from gyf.controllers.planner_rules import FALL_ACC_M_S2
 from gyf.progress import LoggedProgress
 from gyf.robot.go1_model import PHYSICS_DT_S, SENSED_BODIES
 from gyf.sim.arrays import vec_norm
 from gyf.sim.batch_sim import CONTROL_DT_S, SUBSTEPS
-from gyf.sim.physics import kinematic_acc, paper_contact_force
+from gyf.sim.physics import kinematic_acc, paper_contact_force, peak_acc_magnitude
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.modes import MODE_NAMES, STANDING_CONDITIONS, Mode, upright_on_hind_feet
 from gyf.tasks.safety import METRIC_KEYS, PaperProtocolPeaks, SafetyPeaks
@@ -165,7 +165,8 @@ def run_rollouts(
                 body_contact = vec_norm(r.ground_contact_w)  # (n, S, B)
                 counted = (out.active | env.active) & falling  # from the handover step on (the ball's first contact)
                 ground = body_contact.sum(axis=-1)  # (n, S)
-                safety.update(kinematic_acc(r.base_acc_w), ground, counted, body_contact)
+                acc = kinematic_acc(r.base_acc_w)  # (n, S, 3)
+                safety.update(acc, ground, counted, body_contact)
                 span = slice(step * SUBSTEPS, (step + 1) * SUBSTEPS)
                 contact[sl, span] = ground[:k]
                 torque[sl, span] = vec_norm(r.torque[:k])
@@ -175,7 +176,7 @@ def run_rollouts(
                 if record_states:
                     qpos_all[sl, step + 1], ball_all[sl, step + 1] = env.sim.qpos[:k, :19], ~env.ball_gone[:k]
                 if scenario == "standup" and step >= standup_steps:
-                    spike |= trunk_peak_acc(r.base_acc_w) > FALL_ACC_M_S2
+                    spike |= peak_acc_magnitude(acc) > FALL_ACC_M_S2
                 if step < standup_steps or step >= window_from:
                     standing_now = env.modes() == Mode.STANDING  # classified once for both spans
                     standing_by |= standing_now & (step < standup_steps)

@@ -19,6 +19,12 @@ def kinematic_acc(framelinacc_w: np.ndarray) -> np.ndarray:
     return framelinacc_w + const(GRAVITY_W, framelinacc_w)
 
 
+def peak_acc_magnitude(acc: np.ndarray) -> np.ndarray:
+    """Peak |a| over a control step's substeps: kinematic acceleration (n, S, 3) -> (n,) m/s². The
+    metrics' peak base acceleration, the ``safety_base_acc`` reward and the planner's fall rule."""
+    return xp_of(acc).max(vec_norm(acc), axis=1)
+
+
 def ground_contact_force(ground_contact_w: np.ndarray) -> np.ndarray:
     """Total ground contact force on the non-foot bodies: (n, S, B, 3) -> (n, S)."""
     return vec_norm(ground_contact_w).sum(axis=-1)

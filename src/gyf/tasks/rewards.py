@@ -14,7 +14,7 @@ import numpy as np
 
 from gyf.robot import go1_constants as c
 from gyf.sim.arrays import const, vec_norm, xp_of
-from gyf.sim.physics import GRAVITY_W, jerk_magnitude, kinematic_acc
+from gyf.sim.physics import GRAVITY_W, jerk_magnitude, kinematic_acc, peak_acc_magnitude
 from gyf.tasks.observations import foot_down
 
 
@@ -140,7 +140,7 @@ def safety_ground_contact_peak(ctx: RewardContext) -> np.ndarray:
 
 def safety_base_acc(ctx: RewardContext) -> np.ndarray:
     """Peak over substeps of the trunk's |a| (m/s²): the evaluation's net force over the trunk mass."""
-    return xp_of(ctx.body_acc_w).max(vec_norm(kinematic_acc(ctx.body_acc_w[:, :, 0])), axis=1)
+    return peak_acc_magnitude(kinematic_acc(ctx.body_acc_w[:, :, 0]))
 
 
 def safety_base_jerk(ctx: RewardContext) -> np.ndarray:

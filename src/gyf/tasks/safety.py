@@ -19,8 +19,8 @@ from __future__ import annotations
 import numpy as np
 
 from gyf.robot.go1_model import PHYSICS_DT_S
-from gyf.sim.arrays import copy, device_of, vec_norm, xp_of, zeros_like_ns
-from gyf.sim.physics import CODE_TRUNK_MASS_KG, jerk_magnitude
+from gyf.sim.arrays import copy, device_of, xp_of, zeros_like_ns
+from gyf.sim.physics import CODE_TRUNK_MASS_KG, jerk_magnitude, peak_acc_magnitude
 
 METRIC_KEYS = ("peak_contact_force_n", "peak_base_jerk_m_s3", "peak_base_net_force_n", "peak_base_acc_m_s2")
 
@@ -77,7 +77,7 @@ class SafetyPeaks:
         if active is None:
             active = xp.ones(acc_w.shape[0], dtype=xp.bool, device=device_of(acc_w))
         self.peak_jerk = xp.where(active, xp.maximum(self.peak_jerk, jerk), self.peak_jerk)
-        self.peak_acc = xp.where(active, xp.maximum(self.peak_acc, xp.max(vec_norm(acc_w), axis=1)), self.peak_acc)
+        self.peak_acc = xp.where(active, xp.maximum(self.peak_acc, peak_acc_magnitude(acc_w)), self.peak_acc)
         step_peak = xp.max(contact_n, axis=1)
         if body_contact_n is not None:
             at = xp.argmax(contact_n, axis=1)

@@ -34,12 +34,13 @@ import numpy as np
 from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from gyf.controllers.guardian import dispatch
-from gyf.controllers.planner_rules import INITIAL_HEIGHT_M, NUM_SKILLS, LabelStateMachine, Skill, trunk_peak_acc
+from gyf.controllers.planner_rules import INITIAL_HEIGHT_M, NUM_SKILLS, LabelStateMachine, Skill
 from gyf.controllers.registry import make_controller
 from gyf.errors import UserError
 from gyf.files import sha256_file
 from gyf.progress import LoggedProgress
 from gyf.sim.batch_sim import CONTROL_DT_S, BatchSim, SimCfg
+from gyf.sim.physics import kinematic_acc, peak_acc_magnitude
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.modes import Mode
 from gyf.tasks.observations import OBS_HISTORY_DIM, history_tail
@@ -338,7 +339,7 @@ def _collect_pass(cfg: PlannerDataCfg, sc, rollouts: int, seed: int, falling: bo
             out = env.step(dispatch(drives, controllers, obs))
             prev_drove = drives
             obs = out.obs_history
-            peak_acc = trunk_peak_acc(out.record.base_acc_w)
+            peak_acc = peak_acc_magnitude(kinematic_acc(out.record.base_acc_w))
             prev_h = h
             t += 1
             finished = running & ~out.unstable & (lab.done | (t >= max_steps))
