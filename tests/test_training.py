@@ -392,6 +392,7 @@ def test_standing_task_rewards_standing_over_lying():
         (["train", "recovery", "--init-from", "/no/such.pt"], "checkpoint file '/no/such.pt' not found"),
         (["train", "standing", "--init-std", "-1"], "--init-std must be positive"),
         (["train", "standing", "--task.kneel-limit-n", "0"], "--task.kneel-limit-n must be positive"),
+        (["train", "standing", "--task.jolt-limit-m-s2", "-30"], "--task.jolt-limit-m-s2 must be positive"),
     ],
 )
 def test_fine_tuning_bad_inputs(args, needle):
@@ -423,6 +424,39 @@ def test_standing_episode_fails_once_it_tips_back_after_being_upright():
     s.qpos[:, 3:7] = REGULAR.quat_wxyz  # both now lie flat on four feet (forward axis horizontal)
     s.qpos[:, 2] = REGULAR.height_m
     assert task.terminated().tolist() == [True, False]
+
+
+def test_a_jolt_past_the_limit_ends_the_standing_episode_once_upright():
+    """Held in the air in the standing pose, a step's peak trunk |a| is g (free fall), under a 30 m/s²
+    limit. A 31 m/s² jolt ends env 0, still standing, and not env 1, which lies on four feet and has not
+    stood; 29 m/s² ends neither, and without a limit (the default) nothing ends."""
+    cfg = StandingTaskCfg(
+        env=EnvCfg(SimCfg(num_envs=2, nthread=1), NoiseCfg(enabled=False), RandomizationCfg(enabled=False)),
+        jolt_limit_m_s2=30.0,
+    )
+    task, free = StandingTask(cfg, 0), StandingTask(replace(cfg, jolt_limit_m_s2=math.inf), 0)
+    kin = Kinematics(get_scenario("standup").scene)
+    st = sample_near_standing(kin, np.random.default_rng(0), 2)
+    for t in (task, free):
+        t.reset()
+        t.episode_step[:] = 0
+        qpos = st.qpos.copy()
+        qpos[:, 2] += 2.0  # well clear of the ground
+        t.env.sim.set_state(np.arange(2), qpos, np.zeros((2, t.env.sim.qvel.shape[1])), st.q_target)
+        t.step((st.q_target - ACTION_DEFAULT_RAD) / ACTION_SCALE_RAD)
+    np.testing.assert_allclose(task.step_peak_base_acc, 9.81, rtol=0.02)
+    assert not task.terminated().any()
+    for t in (task, free):
+        t.env.sim.qpos[1, 3:7] = REGULAR.quat_wxyz
+        t.env.sim.qpos[1, 2] = REGULAR.height_m
+        t._was_upright[:] = [True, False]  # as if env 1's episode had begun lying
+    task.step_peak_base_acc[:] = 31.0
+    free.step_peak_base_acc[:] = 31.0
+    assert task.terminated().tolist() == [True, False] and not free.terminated().any()
+    task.step_peak_base_acc[:] = 29.0
+    assert not task.terminated().any()
+    with pytest.raises(ConfigError, match="jolt_limit_m_s2"):
+        replace(cfg, jolt_limit_m_s2=0.0)
 
 
 def test_resume_keeps_the_checkpoints_contact_model(trained, tmp_path):

@@ -19,7 +19,7 @@ from gyf.robot.go1_model import PHYSICS_DT_S
 from gyf.sim.arrays import copy, full_ns, like, to_numpy, zeros_like_ns
 from gyf.sim.batch_sim import CONTROL_DT_S, SimCfg
 from gyf.sim.command import PDCommand
-from gyf.sim.physics import ground_contact_force, kinematic_acc, paper_contact_force
+from gyf.sim.physics import ground_contact_force, kinematic_acc, paper_contact_force, peak_acc_magnitude
 from gyf.sim.randomization import drawn_physics
 from gyf.tasks.actions import NUM_ACTIONS, ActionSpace, joint_target_map
 from gyf.tasks.fall_env import EnvCfg, FallEnv
@@ -114,6 +114,7 @@ class RLTask:
         self._last_contact_z = zeros_like_ns(self.n, ref)
         self._last_foot_z = zeros_like_ns((self.n, 4), ref)
         self.step_ground_contact_n = zeros_like_ns(self.n, ref)
+        self.step_peak_base_acc = zeros_like_ns(self.n, ref)
         self.episode_step = zeros_like_ns(self.n, ref, xp.int64)
 
     def target_index(self) -> np.ndarray:
@@ -239,6 +240,7 @@ class RLTask:
         ground = ground_contact_force(rec.ground_contact_w)  # (n, S)
         self._safety.update(base_acc, ground, stable)
         self.step_ground_contact_n = ground.mean(axis=1)  # (n,) for a task's terminations
+        self.step_peak_base_acc = peak_acc_magnitude(base_acc)  # (n,) m/s², likewise
         self._fresh[:] = False
 
         self.episode_step += 1

@@ -83,6 +83,12 @@ class StandingTaskCfg(TaskCfg):
     leaning on the shins (a heel) then costs the rest of the episode (the official code ends its
     standing episodes on trunk and rear-hip contact)."""
 
+    jolt_limit_m_s2: float = math.inf
+    """Once the robot has been upright, a step whose trunk |a| passes this at some substep ends the
+    episode as a fall: a stance that catches itself on a front foot jolts the trunk, and the
+    Guardian's planner reads a jolt past its fall rule (30 m/s², ``planner_rules.FALL_ACC_M_S2``) as a
+    fall."""
+
     stance_lapse_limit_s: float = math.inf
     """From ``stance_lapse_from_s`` into an episode on, the episode ends as a fall once the robot has
     been out of the standing mode for longer than this: a stance that keeps stepping out of the mode
@@ -95,6 +101,10 @@ class StandingTaskCfg(TaskCfg):
     def __post_init__(self):
         if not self.kneel_limit_n > 0:
             raise ConfigError(StandingTaskCfg, "kneel_limit_n", f"must be positive (N), got {self.kneel_limit_n}")
+        if not self.jolt_limit_m_s2 > 0:
+            raise ConfigError(
+                StandingTaskCfg, "jolt_limit_m_s2", f"must be positive (m/s²), got {self.jolt_limit_m_s2}"
+            )
         for name in ("stance_lapse_limit_s", "stance_lapse_from_s"):
             if not getattr(self, name) >= 0:
                 raise ConfigError(StandingTaskCfg, name, f"must be non-negative (s), got {getattr(self, name)}")
@@ -118,8 +128,8 @@ class StandingTask(RLTask):
         self._lapse_s[ids] = 0.0
 
     def terminated(self) -> np.ndarray:
-        """Fallen (trunk low, nose down), kneeling while nose up, tipped back after having been upright,
-        or out of the standing mode too long once the lapse limit applies, (n,) bool."""
+        """Fallen (trunk low, nose down), kneeling while nose up, tipped back or jolted after having been
+        upright, or out of the standing mode too long once the lapse limit applies, (n,) bool."""
         s = self.env.sim
         lapsed = self.stance_lapsed(self._goal_streak_s > 0)  # this step's streak, counted before
         forward_z = -projected_gravity(s.qpos[:, 3:7])[:, 0]
@@ -128,7 +138,9 @@ class StandingTask(RLTask):
         # Armed as the evaluation counts a robot standing (nose up past gx_nose_up), not only once it
         # has passed UPRIGHT_FORWARD_Z: a robot leaning forward between the two could kneel unpunished.
         kneeling = (self.step_ground_contact_n > self.cfg.kneel_limit_n) & (forward_z > ModeThresholds().gx_nose_up)
-        return fallen | kneeling | lapsed | (self._was_upright & (forward_z < TIPPED_FORWARD_Z))
+        jolted = self.step_peak_base_acc > self.cfg.jolt_limit_m_s2
+        tipped = forward_z < TIPPED_FORWARD_Z
+        return fallen | kneeling | lapsed | (self._was_upright & (tipped | jolted))
 
     def stance_lapsed(self, in_mode: np.ndarray) -> np.ndarray:
         """One control step of the lapse clock: (n,) bool, in the standing mode this step -> (n,) bool,
