@@ -4,8 +4,9 @@ where the robot's CoM sits against its hind feet while it stays up (docs/trainin
 S18-S19), and how its stance breaks up over the rollout's second half: unbroken spells in the
 standing mode, the steps out of it and which of the classifier's conditions they miss (runs S24),
 and how the hind feet step while the robot is up on them (runs S26); the time in the mode second by
-second (runs S28); and how the share of successful rollouts reads under other verdicts than the
-last step's standing mode (runs S29).
+second (runs S28); how the share of successful rollouts reads under other verdicts than the
+last step's standing mode (runs S29); and, with the domain randomization on, how much of the time
+in the mode each drawn physical parameter predicts (runs S42).
 
     python scripts/standing_balance.py CHECKPOINT [ROLLOUTS] [SEED] [SCENARIO] [DISTURBANCES]
     (default 200 rollouts, seed 3, train_standing_balance, all; DISTURBANCES: all, quiet (no
@@ -27,7 +28,7 @@ from gyf.controllers.handover import scenario_driver
 from gyf.evaluation.runner import STANDUP_WITHIN_S
 from gyf.robot.go1_constants import FOOT_RADIUS
 from gyf.sim.batch_sim import CONTROL_DT_S, SimCfg
-from gyf.sim.randomization import RandomizationCfg
+from gyf.sim.randomization import DRAWN_PHYSICS, RandomizationCfg, drawn_physics
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.modes import STANDING_CONDITIONS, UP_CONDITIONS, Mode, ModeThresholds, upright_on_hind_feet
 from gyf.tasks.observations import NoiseCfg, foot_down, projected_gravity
@@ -41,8 +42,10 @@ STEPS_PER_S = int(round(1.0 / CONTROL_DT_S))
 DISTURBANCES = {"all": (True, True), "quiet": (False, False), "noise": (True, False), "randomization": (False, True)}
 
 
-def balance_log(checkpoint: Path, n: int, seed: int, scenario: str, disturbances: str = "all") -> dict[str, np.ndarray]:
-    """Per control step (T, n): forward_z, g_z, trunk height, the CoM offset (m), horizontal speed,
+def balance_log(
+    checkpoint: Path, n: int, seed: int, scenario: str, disturbances: str = "all"
+) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """The physics each rollout was drawn with (n, 8: ``DRAWN_PHYSICS``), and per control step (T, n): forward_z, g_z, trunk height, the CoM offset (m), horizontal speed,
     mode, distance from the start, each of the standing mode's conditions (``standing_conditions``),
     up (all of ``UP_CONDITIONS``) and ``upright_on_hind_feet``; and per control step and hind foot (T, n, 2), RR then RL: down
     (the last substep's contact, as the classifier), down at any substep, clearance (m), and the
@@ -55,6 +58,7 @@ def balance_log(checkpoint: Path, n: int, seed: int, scenario: str, disturbances
     obs = env.reset()
     ctrl.reset(np.arange(n))
     s = env.sim
+    physics = drawn_physics(s)
     start_xy = s.qpos[:, :2].copy()
     xmat = s.batch.bind("xmat")  # (n, nbody, 9)
     hind = s.foot_body_ids[2:]
@@ -96,7 +100,7 @@ def balance_log(checkpoint: Path, n: int, seed: int, scenario: str, disturbances
         log["hind_along_m"][t] = (feet * back[:, None]).sum(axis=-1)
         log["hind_across_m"][t] = feet[..., 0] * back[:, None, 1] - feet[..., 1] * back[:, None, 0]
         log["travel_m"][t] = np.linalg.norm(s.qpos[:, :2] - start_xy, axis=1)
-    return log
+    return log, physics
 
 
 def spells(flags: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -210,8 +214,31 @@ def verdicts_report(log: dict[str, np.ndarray]) -> None:
         print(f"    {name}: {(stood & passed).mean():.1%}")
 
 
+def physics_report(log: dict[str, np.ndarray], physics: np.ndarray) -> None:
+    """How the time in the standing mode over the second half of the rollouts varies with each drawn
+    parameter (by fifths of its draws), and the share of its variance across rollouts that a fit on
+    all of them explains: linear, and with their squares (extremes on both sides). A policy whose
+    failures come from the robot it was dealt has a large share; one whose gait leaves the mode
+    whatever the draw, a small one (about 8 / n and 16 / n for noise alone)."""
+    T, n = log["mode"].shape
+    frac = (log["mode"][T // 2 :] == Mode.STANDING).mean(axis=0)  # (n,)
+    print("  time in the standing mode over the second half, by fifths of each drawn parameter (low to high):")
+    for j, name in enumerate(DRAWN_PHYSICS):
+        edges = np.quantile(physics[:, j], [0.2, 0.4, 0.6, 0.8])
+        fifth = np.searchsorted(edges, physics[:, j], side="right")
+        print(f"    {name}: {' '.join(f'{frac[fifth == k].mean():.0%}' for k in range(5))}")
+
+    def explained(x: np.ndarray) -> float:
+        fit = x @ np.linalg.lstsq(x, frac, rcond=None)[0]
+        return 1.0 - ((frac - fit) ** 2).sum() / max(((frac - frac.mean()) ** 2).sum(), 1e-12)
+
+    ones = np.ones((n, 1))
+    linear, squares = explained(np.hstack([physics, ones])), explained(np.hstack([physics, physics**2, ones]))
+    print(f"  ... share of its variance explained by the draws: {linear:.1%} linear, {squares:.1%} with squares")
+
+
 def main(checkpoint: Path, n: int, seed: int, scenario: str, disturbances: str) -> None:
-    log = balance_log(checkpoint, n, seed, scenario, disturbances)
+    log, physics = balance_log(checkpoint, n, seed, scenario, disturbances)
     T = len(log["mode"])
     # As the standing task ends its episodes: falls count once the robot has been upright.
     was_upright = np.maximum.accumulate(log["forward_z"] > UPRIGHT_FORWARD_Z, axis=0)
@@ -240,6 +267,8 @@ def main(checkpoint: Path, n: int, seed: int, scenario: str, disturbances: str) 
     stance_report(log)
     feet_report(log)
     verdicts_report(log)
+    if DISTURBANCES[disturbances][1]:
+        physics_report(log, physics)
 
 
 if __name__ == "__main__":
