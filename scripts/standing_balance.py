@@ -226,7 +226,8 @@ def physics_report(log: dict[str, np.ndarray], physics: np.ndarray) -> None:
     for j, name in enumerate(DRAWN_PHYSICS):
         edges = np.quantile(physics[:, j], [0.2, 0.4, 0.6, 0.8])
         fifth = np.searchsorted(edges, physics[:, j], side="right")
-        print(f"    {name}: {' '.join(f'{frac[fifth == k].mean():.0%}' for k in range(5))}")
+        cells = [f"{frac[fifth == k].mean():.0%}" if (fifth == k).any() else "-" for k in range(5)]  # "-": a fixed draw
+        print(f"    {name}: {' '.join(cells)}")
 
     def explained(x: np.ndarray) -> float:
         fit = x @ np.linalg.lstsq(x, frac, rcond=None)[0]
