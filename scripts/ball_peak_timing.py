@@ -10,9 +10,8 @@ import sys
 import numpy as np
 
 from gyf.controllers.handover import scenario_driver
-from gyf.sim.arrays import vec_norm
 from gyf.sim.batch_sim import SimCfg
-from gyf.sim.physics import kinematic_acc
+from gyf.sim.physics import ground_contact_force, kinematic_acc
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.safety import SafetyPeaks
 from gyf.tasks.scenarios import get_scenario
@@ -32,7 +31,7 @@ def peak_steps(controller: str, n: int, seed: int) -> tuple[np.ndarray, np.ndarr
         out = env.step(ctrl.act(obs))
         obs = out.obs_history
         jerk, acc = safety.peak_jerk.copy(), safety.peak_acc.copy()
-        ground = vec_norm(out.record.ground_contact_w).sum(axis=-1)  # (n, S)
+        ground = ground_contact_force(out.record.ground_contact_w)  # (n, S)
         safety.update(kinematic_acc(out.record.base_acc_w), ground, out.active | env.active)
         since = step + 1 - env.handover_step
         at_j = np.where(safety.peak_jerk > jerk, since, at_j)

@@ -19,9 +19,8 @@ import numpy as np
 from gyf.controllers.handover import scenario_driver
 from gyf.controllers.planner_rules import FALL_ACC_M_S2
 from gyf.evaluation.runner import STANDUP_WITHIN_S
-from gyf.sim.arrays import vec_norm
 from gyf.sim.batch_sim import CONTROL_DT_S, SimCfg
-from gyf.sim.physics import kinematic_acc, peak_acc_magnitude
+from gyf.sim.physics import ground_contact_force, kinematic_acc, peak_acc_magnitude
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.scenarios import get_scenario
 
@@ -47,9 +46,7 @@ def jolt_log(checkpoint: Path, n: int, seed: int) -> dict[str, np.ndarray]:
         if step >= rise:
             log["acc"].append(peak_acc_magnitude(kinematic_acc(out.record.base_acc_w)))
             log["front_down"].append(feet[:, :2].any(axis=1))
-            log["non_foot_touch"].append(
-                vec_norm(out.record.ground_contact_w).sum(axis=-1).max(axis=1) > GROUND_TOUCH_N
-            )
+            log["non_foot_touch"].append(ground_contact_force(out.record.ground_contact_w).max(axis=1) > GROUND_TOUCH_N)
             log["hind_touchdown"].append((feet[:, 2:] & ~hind_before).any(axis=1))
             log["both_hind_down"].append(feet[:, 2:].all(axis=1))
         hind_before = feet[:, 2:].copy()

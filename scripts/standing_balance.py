@@ -45,11 +45,12 @@ DISTURBANCES = {"all": (True, True), "quiet": (False, False), "noise": (True, Fa
 def balance_log(
     checkpoint: Path, n: int, seed: int, scenario: str, disturbances: str = "all"
 ) -> tuple[dict[str, np.ndarray], np.ndarray]:
-    """The physics each rollout was drawn with (n, 8: ``DRAWN_PHYSICS``), and per control step (T, n): forward_z, g_z, trunk height, the CoM offset (m), horizontal speed,
-    mode, distance from the start, each of the standing mode's conditions (``standing_conditions``),
-    up (all of ``UP_CONDITIONS``) and ``upright_on_hind_feet``; and per control step and hind foot (T, n, 2), RR then RL: down
-    (the last substep's contact, as the classifier), down at any substep, clearance (m), and the
-    feet's offset from their midpoint along the back and across it (m)."""
+    """The physics each rollout was drawn with (n, 8: ``DRAWN_PHYSICS``), and per control step (T, n):
+    forward_z, g_z, trunk height, the CoM offset (m), horizontal speed, mode, distance from the start,
+    each of the standing mode's conditions (``standing_conditions``), up (all of ``UP_CONDITIONS``) and
+    ``upright_on_hind_feet``; and per control step and hind foot (T, n, 2), RR then RL: down (the last
+    substep's contact, as the classifier), down at any substep, clearance (m), and the feet's offset
+    from their midpoint along the back and across it (m)."""
     sc = get_scenario(scenario)
     noise, randomization = DISTURBANCES[disturbances]
     env_cfg = EnvCfg(SimCfg(num_envs=n), NoiseCfg(enabled=noise), RandomizationCfg(enabled=randomization))

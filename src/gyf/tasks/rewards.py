@@ -14,7 +14,7 @@ import numpy as np
 
 from gyf.robot import go1_constants as c
 from gyf.sim.arrays import const, vec_norm, xp_of
-from gyf.sim.physics import GRAVITY_W, jerk_magnitude, kinematic_acc, peak_acc_magnitude
+from gyf.sim.physics import GRAVITY_W, ground_contact_force, jerk_magnitude, kinematic_acc, peak_acc_magnitude
 from gyf.tasks.observations import foot_down
 
 
@@ -130,12 +130,12 @@ def safety_yank_z(ctx: RewardContext) -> np.ndarray:
 def safety_ground_contact(ctx: RewardContext) -> np.ndarray:
     """Mean over substeps of sum_b |F_ground,b| on the non-foot bodies (N): the evaluated contact force,
     ground only (a robot kneeling on its shins pays for it every step)."""
-    return vec_norm(ctx.ground_contact_w).sum(axis=-1).mean(axis=1)
+    return ground_contact_force(ctx.ground_contact_w).mean(axis=1)
 
 
 def safety_ground_contact_peak(ctx: RewardContext) -> np.ndarray:
     """Max over substeps of sum_b |F_ground,b| on the non-foot bodies (N): the metric's own peak."""
-    return xp_of(ctx.ground_contact_w).max(vec_norm(ctx.ground_contact_w).sum(axis=-1), axis=1)
+    return xp_of(ctx.ground_contact_w).max(ground_contact_force(ctx.ground_contact_w), axis=1)
 
 
 def safety_base_acc(ctx: RewardContext) -> np.ndarray:
