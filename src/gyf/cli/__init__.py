@@ -35,6 +35,7 @@ from gyf.cli.train import (
     run_curves,
     run_ship,
     run_train,
+    run_train_distill,
     run_train_planner,
     train_default,
     train_tasks,
@@ -64,6 +65,9 @@ def _usage() -> str:
         f"  {'train':8s} PPO training of a task: gyf train {{{','.join(train_tasks())}}} [--resume CKPT] [options]"
     )
     lines.append(f"  {'':8s} supervised training of the planner: gyf train planner [--data FILE] [--ship] [options]")
+    lines.append(
+        f"  {'':8s} a student on noisy readings imitating a teacher: gyf train distill --teacher CKPT [options]"
+    )
     lines.append(f"  {'reproduce':8s} the paper's tables and figures (resumable): gyf reproduce --rollouts N --out DIR")
     lines.append(
         f"  {'robustness':8s} where GYF stops beating Damping, one condition at a time (resumable): gyf robustness --out DIR"
@@ -108,9 +112,16 @@ def main(argv: list[str] | None = None) -> int:
 
                 run_train_planner(parse("train planner", PlannerTrainCfg, rest[1:]), "gyf train " + shlex.join(rest))
                 return 0
+            if rest and rest[0] == "distill":
+                from gyf.training.distill import DistillCfg
+
+                run_train_distill(parse("train distill", DistillCfg, rest[1:]), "gyf train " + shlex.join(rest))
+                return 0
             if not rest or rest[0] not in train_tasks():
                 got = rest[0] if rest else "nothing"
-                raise UserError(f"train needs a task ({', '.join((*train_tasks(), 'planner'))}), got {got!r}")
+                raise UserError(
+                    f"train needs a task ({', '.join((*train_tasks(), 'planner', 'distill'))}), got {got!r}"
+                )
             cls, default, argv_rest = train_default(rest[0], rest[1:])
             run_train(parse(f"train {rest[0]}", cls, argv_rest, default))
             return 0

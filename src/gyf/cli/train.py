@@ -117,6 +117,36 @@ def run_train_planner(cfg, command: str) -> None:
         print(f"shipped {report.shipped_file}")
 
 
+def teacher_task_cfg(teacher: Path, task: str):
+    """The task config a teacher checkpoint of task ``task`` was trained with."""
+    from gyf.training.checkpoints import saved_train_cfg
+    from gyf.training.config import TRAIN_CFGS
+
+    return apply_config(TRAIN_CFGS[task](), saved_train_cfg(teacher), f"teacher {str(teacher)!r}", "").task
+
+
+def run_train_distill(cfg, command: str) -> None:
+    """``gyf train distill``: DAgger from a teacher checkpoint onto a student (gyf/training/distill.py)."""
+    from gyf.tasks.registry import TASKS
+    from gyf.training.checkpoints import check_init_checkpoint
+    from gyf.training.distill import distill
+
+    if cfg.task not in TASKS:
+        raise UserError(f"unknown task {cfg.task!r} (choose from {', '.join(TASKS)})")
+    for what, path in (("teacher", cfg.teacher), ("student", cfg.resume)):
+        if path is not None and not Path(path).is_file():
+            raise UserError(f"{what} {str(path)!r} not found")
+    check_init_checkpoint(Path(cfg.teacher))
+    teacher_task = teacher_task_cfg(Path(cfg.teacher), cfg.task)
+    check_model_file(teacher_task.model_file)
+    check_writable_dir(Path(cfg.log_dir))
+    report = distill(cfg, teacher_task, command)
+    print(
+        f"{report.iterations} iterations, {report.env_steps:,} env steps, {report.wall_s / 60:.1f} min in all "
+        f"segments; student {report.student}"
+    )
+
+
 def train_default(task: str, argv: list[str]):
     """The task's TrainCfg defaults, or the resumed checkpoint's config; returns (cls, default, argv without --resume)."""
     from gyf.training.checkpoints import saved_train_cfg

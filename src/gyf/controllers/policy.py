@@ -70,6 +70,11 @@ def load_actor(path: Path) -> tuple[ActorNet, dict]:
     data = read_torch_file(path, "policy")
     if isinstance(data, dict) and "actor_state_dict" in data:
         data = policy_file_from_checkpoint(data, command="(training checkpoint)")
+    return actor_from_policy_file(data, path), data
+
+
+def actor_from_policy_file(data: dict, path: Path) -> ActorNet:
+    """The actor of a policy file's contents (``path``: where they came from, for the error lines)."""
     if not isinstance(data, dict) or "actor" not in data:
         raise PolicyLoadError(f"{str(path)!r} is not a gyf policy or rsl-rl checkpoint")
     steps, rest = divmod(data["obs_dim"], OBS_DIM)
@@ -84,7 +89,7 @@ def load_actor(path: Path) -> tuple[ActorNet, dict]:
     except RuntimeError as e:
         raise PolicyLoadError(f"policy {str(path)!r} does not match its network: {str(e).splitlines()[0]}") from None
     net.eval()
-    return net, data
+    return net
 
 
 def policy_action_space(info: dict) -> str:

@@ -1,0 +1,287 @@
+"""Teacher-student distillation (DAgger): a student policy on the noisy observations imitates a teacher
+that reads the noise-free ones.
+
+A policy trained under observation noise on the paper's 3-step history has to balance on what 60 ms
+of noisy readings say; one trained without noise balances well but only on clean readings (the
+working policy's S29q and S39n runs, docs/training.md). Here the student steps the task under the
+noise (and, optionally, the domain randomization) on a longer history, and each visited state is
+labelled with the teacher's action on the same state's noise-free 3-step history: the student's own
+mistakes are labelled too (Ross et al. 2011), and regression, unlike PPO, gets an answer for every
+input, so the older history steps learn their weights.
+
+The student starts as the teacher: the teacher's weights on the newest steps, zero on the older ones
+(``widened_student``). Its file is a policy file, so ``gyf eval --checkpoint`` and ``gyf ship`` read it.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import signal
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+import torch
+from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+from gyf.controllers.policy import (
+    ActorNet,
+    actor_from_policy_file,
+    load_actor,
+    policy_file_from_checkpoint,
+)
+from gyf.errors import ConfigError, UserError
+from gyf.progress import LoggedProgress
+from gyf.sim.arrays import to_numpy
+from gyf.tasks.observations import HISTORY, MAX_HISTORY, OBS_DIM, ObsHistory, observation
+from gyf.tasks.registry import task_for
+from gyf.tasks.rl_task import TaskCfg
+from gyf.training.checkpoints import load_checkpoint, widen_history
+from gyf.training.config import cfg_to_dict
+
+STUDENT_LATEST = "student_latest.pt"
+DISTILL_COLUMNS = (
+    "iteration", "env_steps", "wall_s", "samples_per_s", "loss", "rollout_action_rmse", "success_fraction",
+    "episodes", "learning_rate",
+)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class DistillCfg:
+    """``gyf train distill``: DAgger from a teacher checkpoint onto a student on a longer noisy history."""
+
+    teacher: Path = Path("checkpoints/standing_s29q/model_latest.pt")
+    """The teacher: a training checkpoint whose config says the task (its noise and randomization are
+    replaced by this run's)."""
+    task: str = "standing"
+    """The teacher's task (``gyf train NAME``)."""
+    history_steps: int = 10
+    """Observation steps the student reads (at least the teacher's; S29q reads the paper's 3)."""
+    noise: bool = True
+    """Observation noise on the student's readings (the teacher's are always noise-free)."""
+    randomization: bool = True
+    """Domain randomization of the physics both step in."""
+    num_envs: int = 2048
+    num_steps_per_env: int = 24
+    max_iterations: int = 150
+    replay_iterations: int = 4
+    """The regression draws from the samples of this many latest iterations (DAgger's aggregate, bounded)."""
+    minibatches: int = 12
+    """Adam steps per iteration."""
+    minibatch_size: int = 8192
+    learning_rate: float = 3.0e-4
+    seed: int = 0
+    torch_threads: int = 2
+    checkpoint_every_min: float = 5.0
+    log_dir: Path = Path("runs/train/distill")
+    resume: Path | None = None
+    """A student file of this command to continue from (its optimizer and iteration too)."""
+
+    def __post_init__(self):
+        positive = ("num_envs", "num_steps_per_env", "max_iterations", "replay_iterations", "minibatches")
+        if not HISTORY <= self.history_steps <= MAX_HISTORY:
+            raise ConfigError(
+                DistillCfg, "history_steps", f"must lie in [{HISTORY}, {MAX_HISTORY}], got {self.history_steps}"
+            )
+        for name in (*positive, "minibatch_size", "learning_rate"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(DistillCfg, name, f"must be positive, got {getattr(self, name)}")
+
+
+def widened_student(teacher: Path, steps: int) -> ActorNet:
+    """The teacher checkpoint's actor on ``steps`` history steps (``widen_history``): it acts as the
+    teacher until the regression moves the older steps' weights off zero."""
+    return actor_from_policy_file(
+        policy_file_from_checkpoint(widen_history(load_checkpoint(teacher), steps * OBS_DIM), ""), teacher
+    )
+
+
+def student_task_cfg(cfg: DistillCfg, teacher_task: TaskCfg) -> TaskCfg:
+    """The teacher's task config with this run's environment: its size, history, noise, randomization."""
+    env = teacher_task.env
+    env = replace(
+        env,
+        sim=replace(env.sim, num_envs=cfg.num_envs),
+        noise=replace(env.noise, enabled=cfg.noise),
+        randomization=replace(env.randomization, enabled=cfg.randomization),
+        obs_history_steps=cfg.history_steps,
+    )
+    return replace(teacher_task, env=env)
+
+
+def student_file(student: ActorNet, record: dict, iteration: int, env_steps: int, wall_s: float, optimizer) -> dict:
+    """A policy file (``controllers/policy.py``) with what a resumed run needs besides."""
+    hidden = [m.out_features for m in student.mlp if isinstance(m, torch.nn.Linear)][:-1]
+    return {
+        "actor": {k: v.detach().clone() for k, v in student.state_dict().items()},
+        "obs_dim": int(student.obs_mean.shape[1]),
+        "num_actions": student.mlp[-1].out_features,
+        "hidden_dims": hidden,
+        "train_cfg": record,
+        "iterations": iteration,
+        "env_steps": env_steps,
+        "wall_s": wall_s,
+        "command": record["command"],
+        "optimizer_state_dict": optimizer.state_dict(),
+    }
+
+
+@dataclass
+class DistillReport:
+    iterations: int
+    env_steps: int
+    wall_s: float
+    student: Path
+
+
+class _Replay:
+    """The latest ``capacity`` samples, (obs, teacher action), overwritten oldest first."""
+
+    def __init__(self, capacity: int, obs_dim: int, num_actions: int):
+        self.obs = torch.zeros(capacity, obs_dim)
+        self.act = torch.zeros(capacity, num_actions)
+        self.size = self.head = 0
+
+    def add(self, obs: torch.Tensor, act: torch.Tensor) -> None:
+        k = obs.shape[0]
+        idx = (self.head + torch.arange(k)) % self.obs.shape[0]
+        self.obs[idx], self.act[idx] = obs, act
+        self.head = int((self.head + k) % self.obs.shape[0])
+        self.size = min(self.size + k, self.obs.shape[0])
+
+    def sample(self, k: int, gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+        idx = torch.randint(0, self.size, (k,), generator=gen)
+        return self.obs[idx], self.act[idx]
+
+
+def distill(cfg: DistillCfg, teacher_task: TaskCfg, command: str, show_progress: bool = True) -> DistillReport:
+    """teacher_task: the task config the teacher was trained with (the CLI reads it from its checkpoint)."""
+    torch.set_num_threads(cfg.torch_threads)
+    torch.manual_seed(cfg.seed)
+    teacher, info = load_actor(cfg.teacher)
+    teacher_steps = info["obs_dim"] // OBS_DIM
+    task_cfg = student_task_cfg(cfg, teacher_task)
+    start_it, env_steps, wall_before = 0, 0, 0.0
+    if cfg.resume is not None:
+        student, saved = load_actor(cfg.resume)
+        if saved["obs_dim"] != cfg.history_steps * OBS_DIM:
+            raise UserError(
+                f"student {str(cfg.resume)!r} reads {saved['obs_dim'] // OBS_DIM} steps, not {cfg.history_steps}"
+            )
+        start_it, env_steps, wall_before = saved["iterations"], saved["env_steps"], saved["wall_s"]
+    else:
+        student = widened_student(cfg.teacher, cfg.history_steps)
+    # The student's normalizer stays the teacher's: the regression moves the weights alone.
+    params = [p for n, p in student.named_parameters() if n.startswith("mlp.")]
+    optimizer = torch.optim.Adam(params, lr=cfg.learning_rate)
+    if cfg.resume is not None:
+        optimizer.load_state_dict(saved["optimizer_state_dict"])
+    record = {
+        "task": cfg_to_dict(task_cfg),
+        "distill": cfg_to_dict(cfg),
+        "teacher_command": info.get("command", ""),
+        "command": command,
+    }
+    log_dir = Path(cfg.log_dir)
+    log_dir.mkdir(parents=True, exist_ok=True)
+    (log_dir / "config.json").write_text(json.dumps(record, indent=2) + "\n")
+
+    task = task_for(task_cfg)(task_cfg, cfg.seed + start_it)
+    env = task.env
+    clean = ObsHistory(task.n, steps=teacher_steps)  # the teacher's noise-free readings of the same states
+    obs = task.reset()[0]
+    clean.reset(np.arange(task.n), _clean_obs(env))
+    batch = cfg.num_envs * cfg.num_steps_per_env
+    replay = _Replay(batch * cfg.replay_iterations, task.num_obs, task.num_actions)
+    gen = torch.Generator().manual_seed(cfg.seed + start_it)
+    curve = open(log_dir / "progress.csv", "a", newline="")
+    writer = csv.writer(curve)
+    if curve.tell() == 0:
+        writer.writerow(DISTILL_COLUMNS)
+    stop = {"requested": False}
+
+    def request_stop(signum, frame):
+        stop["requested"] = True
+
+    previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGTERM, signal.SIGINT)}
+    seg_start = last_ckpt = time.perf_counter()
+    it = start_it
+    path = log_dir / STUDENT_LATEST
+    with LoggedProgress(
+        TextColumn("[bold]{task.description}[/]"),
+        MofNCompleteColumn(),
+        BarColumn(),
+        TextColumn("{task.fields[status]}"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        disable=not show_progress,
+    ) as progress:
+        bar = progress.add_task("distill it", total=cfg.max_iterations, completed=start_it, status="")
+        while it < cfg.max_iterations and not stop["requested"]:
+            t0 = time.perf_counter()
+            successes: list[float] = []
+            gap = 0.0  # the student's actions against the labels as it stepped, before this iteration's update
+            for _ in range(cfg.num_steps_per_env):
+                x = torch.from_numpy(np.asarray(obs, dtype=np.float32))
+                with torch.inference_mode():
+                    target = teacher(torch.from_numpy(clean.flat().astype(np.float32)))
+                    u = student(x)
+                replay.add(x, target)
+                gap += float(((u - target) ** 2).mean()) / cfg.num_steps_per_env
+                out = task.step(u.numpy().astype(np.float64))
+                obs = out.obs
+                now_clean = _clean_obs(env)
+                clean.push(now_clean)
+                done = to_numpy(out.done)
+                if done.any():
+                    ids = np.nonzero(done)[0]
+                    clean.reset(ids, now_clean[ids])
+                if "Episode/success_fraction" in out.log:
+                    successes.append(out.log["Episode/success_fraction"])
+            losses = []
+            for _ in range(cfg.minibatches):
+                xb, yb = replay.sample(cfg.minibatch_size, gen)
+                loss = torch.nn.functional.mse_loss(student(xb), yb)
+                optimizer.zero_grad()
+                loss.backward()
+                optimizer.step()
+                losses.append(loss.item())
+            it += 1
+            env_steps += batch
+            t1 = time.perf_counter()
+            wall = wall_before + (t1 - seg_start)
+            loss = float(np.mean(losses))
+            success = float(np.mean(successes)) if successes else float("nan")
+            writer.writerow(
+                [it, env_steps, f"{wall:.1f}", f"{batch / (t1 - t0):.0f}", f"{loss:.6f}", f"{gap**0.5:.6f}",
+                 f"{success:.4f}", len(successes), f"{cfg.learning_rate:.2e}"]
+            )  # fmt: skip
+            curve.flush()
+            progress.update(
+                bar,
+                completed=it,
+                status=f"{batch / (t1 - t0):,.0f} samples/s  action rmse {gap**0.5:.4f}  success {success:.2f}",
+            )
+            if time.perf_counter() - last_ckpt >= 60.0 * cfg.checkpoint_every_min or it == cfg.max_iterations:
+                _save(path, student_file(student, record, it, env_steps, wall, optimizer))
+                last_ckpt = time.perf_counter()
+    for sig, handler in previous.items():
+        signal.signal(sig, handler)
+    curve.close()
+    wall = wall_before + (time.perf_counter() - seg_start)
+    _save(path, student_file(student, record, it, env_steps, wall, optimizer))
+    return DistillReport(it, env_steps, wall, path)
+
+
+def _clean_obs(env) -> np.ndarray:
+    """o_k (n, 46) as the environment's last observation without its noise."""
+    s = env.sim
+    return observation(s.qpos[:, :19], s.qvel[:, :18], env.foot_contact, s.last_action)
+
+
+def _save(path: Path, data: dict) -> None:
+    tmp = path.with_suffix(".tmp")
+    torch.save(data, tmp)
+    tmp.replace(path)  # never leave a half-written file behind
