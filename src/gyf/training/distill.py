@@ -44,7 +44,7 @@ from gyf.training.config import cfg_to_dict
 STUDENT_LATEST = "student_latest.pt"
 DISTILL_COLUMNS = (
     "iteration", "env_steps", "wall_s", "samples_per_s", "loss", "rollout_action_rmse", "success_fraction",
-    "episodes", "learning_rate",
+    "episodes_timed_out", "episodes_failed", "learning_rate",
 )  # fmt: skip
 
 
@@ -77,7 +77,8 @@ class DistillCfg:
     checkpoint_every_min: float = 5.0
     log_dir: Path = Path("runs/train/distill")
     resume: Path | None = None
-    """A student file of this command to continue from (its optimizer and iteration too)."""
+    """A student file of this command to continue from (its optimizer and iteration too; the replay
+    refills from the resumed run's own steps)."""
 
     def __post_init__(self):
         positive = ("num_envs", "num_steps_per_env", "max_iterations", "replay_iterations", "minibatches")
@@ -221,7 +222,7 @@ def distill(cfg: DistillCfg, teacher_task: TaskCfg, command: str, show_progress:
         bar = progress.add_task("distill it", total=cfg.max_iterations, completed=start_it, status="")
         while it < cfg.max_iterations and not stop["requested"]:
             t0 = time.perf_counter()
-            successes: list[float] = []
+            succeeded = timed_out = failed = 0.0
             gap = 0.0  # the student's actions against the labels as it stepped, before this iteration's update
             for _ in range(cfg.num_steps_per_env):
                 x = torch.from_numpy(np.asarray(obs, dtype=np.float32))
@@ -238,8 +239,11 @@ def distill(cfg: DistillCfg, teacher_task: TaskCfg, command: str, show_progress:
                 if done.any():
                     ids = np.nonzero(done)[0]
                     clean.reset(ids, now_clean[ids])
-                if "Episode/success_fraction" in out.log:
-                    successes.append(out.log["Episode/success_fraction"])
+                failed += out.log["Episode/terminated"]
+                if "Episode/success_fraction" in out.log:  # over the episodes that timed out at this step
+                    ended = float(to_numpy(out.time_out).sum())
+                    succeeded += out.log["Episode/success_fraction"] * ended
+                    timed_out += ended
             losses = []
             for _ in range(cfg.minibatches):
                 xb, yb = replay.sample(cfg.minibatch_size, gen)
@@ -253,10 +257,10 @@ def distill(cfg: DistillCfg, teacher_task: TaskCfg, command: str, show_progress:
             t1 = time.perf_counter()
             wall = wall_before + (t1 - seg_start)
             loss = float(np.mean(losses))
-            success = float(np.mean(successes)) if successes else float("nan")
+            success = succeeded / timed_out if timed_out else float("nan")
             writer.writerow(
                 [it, env_steps, f"{wall:.1f}", f"{batch / (t1 - t0):.0f}", f"{loss:.6f}", f"{gap**0.5:.6f}",
-                 f"{success:.4f}", len(successes), f"{cfg.learning_rate:.2e}"]
+                 f"{success:.4f}", int(timed_out), int(failed), f"{cfg.learning_rate:.2e}"]
             )  # fmt: skip
             curve.flush()
             progress.update(
