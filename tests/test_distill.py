@@ -113,3 +113,28 @@ def test_bad_input_is_one_line(args, needle):
     p = run_gyf("train", "distill", *args, timeout=120)
     lines = p.stderr.strip().splitlines()
     assert p.returncode == 2 and len(lines) == 1 and needle in lines[0], p.stderr
+
+
+def test_a_privileged_teacher_reads_the_physics_and_its_student_does_not(tmp_path):
+    """A teacher resumed from S29q with --task.actor-sees-physics (one iteration, no randomization:
+    the physics read zero): its student reads the history alone, and without noise acts as the teacher."""
+    from gyf.training.config import TRAIN_CFGS
+    from gyf.training.trainer import train
+
+    base = TRAIN_CFGS["standing"]()
+    task = replace(teacher_task(), env=replace(teacher_task().env, sim=replace(teacher_task().env.sim, num_envs=8)))
+    cfg = replace(
+        base,
+        task=replace(task, actor_sees_physics=True),
+        num_steps_per_env=4,
+        max_iterations=4483,
+        resume=TEACHER,
+        log_dir=tmp_path / "teacher",
+    )
+    teacher = train(cfg, show_progress=False).checkpoint
+    run = tiny(tmp_path / "student", teacher=teacher, noise=False, randomization=False, max_iterations=1)
+    r = distill(run, teacher_task_cfg(teacher, "standing"), "t")
+    row = next(csv.DictReader(open(tmp_path / "student" / "progress.csv")))
+    assert float(row["rollout_action_rmse"]) < 1e-5
+    _, info = load_actor(r.student)
+    assert info["obs_dim"] == 460 and not info["train_cfg"]["task"]["actor_sees_physics"]

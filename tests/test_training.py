@@ -21,7 +21,7 @@ from gyf.robot import go1_constants as c
 from gyf.runtime.export import export_onnx
 from gyf.runtime.guardian_export import export_guardian
 from gyf.sim.batch_sim import SimCfg
-from gyf.sim.randomization import RandomizationCfg
+from gyf.sim.randomization import RandomizationCfg, drawn_physics
 from gyf.tasks.actions import (
     ACTION_DEFAULT_RAD,
     ACTION_SCALE_RAD,
@@ -39,7 +39,13 @@ from gyf.tasks.scenarios import get_scenario
 from gyf.tasks.standing import StandingRewardScales, StandingTask, StandingTaskCfg
 from gyf.tasks.starts import sample_near_standing
 from gyf.tasks.transition import TransitionTask, TransitionTaskCfg
-from gyf.training.checkpoints import saved_train_cfg, widen_critic, widen_history
+from gyf.training.checkpoints import (
+    saved_train_cfg,
+    widen_actor_physics,
+    widen_critic,
+    widen_history,
+    without_actor_physics,
+)
 from gyf.training.config import TRAIN_CFGS, PPOCfg, TrainCfg, effective_ppo
 from gyf.training.trainer import build, init_weights, train
 from gyf_cli import run_gyf
@@ -698,3 +704,35 @@ def test_a_run_resumed_with_a_critic_that_sees_the_physics_starts_as_its_checkpo
     assert not torch.equal(moved, source["actor_state_dict"]["mlp.0.weight"])
     with pytest.raises(UserError, match="can only be widened"):
         widen_critic(source, 138 + 20)
+
+
+def test_a_run_resumed_with_an_actor_that_reads_the_physics_starts_as_its_checkpoint(trained, tmp_path):
+    """--task.actor-sees-physics: actor and critic read the drawn physics (8) after their inputs, with
+    zero first-layer weights, so both are the checkpoint's whatever the physics hold; the file is a
+    teacher, which the evaluation refuses in one line, and dropping the columns gives the actor back."""
+    _, report = trained
+    source = torch.load(report.checkpoint, weights_only=False)
+    cfg = replace(TINY, task=replace(TINY.task, actor_sees_physics=True), log_dir=tmp_path, resume=report.checkpoint)
+    wide = widen_actor_physics(source)
+    env, alg = build(replace(cfg, max_iterations=3))
+    obs = env.get_observations()
+    assert obs["physics"].shape == (8, 8) and alg.actor.obs_dim == 146 and alg.critic.obs_dim == 162
+    np.testing.assert_array_equal(obs["physics"].numpy(), drawn_physics(env.task.env.sim).astype(np.float32))
+    alg.load(wide, {"actor": True, "critic": True}, strict=True)
+    _, old = build(TINY)
+    old.load(source, {"actor": True, "critic": True}, strict=True)
+    x, priv, phys = torch.randn(4, 138), torch.randn(4, 16), torch.randn(4, 8) * 3
+    new_obs = TensorDict({"policy": x, "privileged": priv, "physics": phys}, batch_size=[4])
+    old_obs = TensorDict({"policy": x, "privileged": priv}, batch_size=[4])
+    with torch.no_grad():
+        torch.testing.assert_close(alg.actor(new_obs), old.actor(old_obs))
+        torch.testing.assert_close(alg.critic(new_obs), old.critic(old_obs))
+    r = train(replace(cfg, max_iterations=3), show_progress=False)
+    teacher = torch.load(r.checkpoint, weights_only=False)
+    assert teacher["obs_dim"] == 146 and saved_train_cfg(r.checkpoint)["task"]["actor_sees_physics"]
+    with pytest.raises(PolicyLoadError, match="reads the drawn physics"):
+        load_actor(r.checkpoint)
+    back = without_actor_physics(wide)
+    assert back["obs_dim"] == 138
+    for k, v in source["actor_state_dict"].items():
+        torch.testing.assert_close(back["actor_state_dict"][k], v, rtol=0, atol=0)

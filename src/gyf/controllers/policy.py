@@ -77,6 +77,11 @@ def actor_from_policy_file(data: dict, path: Path) -> ActorNet:
     """The actor of a policy file's contents (``path``: where they came from, for the error lines)."""
     if not isinstance(data, dict) or "actor" not in data:
         raise PolicyLoadError(f"{str(path)!r} is not a gyf policy or rsl-rl checkpoint")
+    if recorded_task(data).get("actor_sees_physics"):
+        raise PolicyLoadError(
+            f"policy {str(path)!r} reads the drawn physics (--task.actor-sees-physics): a teacher for "
+            "gyf train distill, not a policy a robot can run"
+        )
     steps, rest = divmod(data["obs_dim"], OBS_DIM)
     if rest or not HISTORY <= steps <= MAX_HISTORY or data["num_actions"] != NUM_ACTIONS:
         raise PolicyLoadError(

@@ -20,7 +20,7 @@ from gyf.sim.arrays import copy, full_ns, like, to_numpy, zeros_like_ns
 from gyf.sim.batch_sim import CONTROL_DT_S, SimCfg
 from gyf.sim.command import PDCommand
 from gyf.sim.physics import ground_contact_force, kinematic_acc, paper_contact_force, peak_acc_magnitude
-from gyf.sim.randomization import drawn_physics
+from gyf.sim.randomization import DRAWN_PHYSICS, drawn_physics
 from gyf.tasks.actions import NUM_ACTIONS, ActionSpace, joint_target_map
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.modes import MODE_NAMES, Mode, NominalState
@@ -33,6 +33,7 @@ PRIVILEGED_DIM = 16
 # With ``critic_sees_physics``: the noise-free angular velocity (3), joint velocities (12) and
 # gravity (3) in the observation's units, then the drawn physics (8).
 PHYSICS_PRIVILEGED_DIM = 26
+DRAWN_PHYSICS_DIM = len(DRAWN_PHYSICS)  # 8
 LOGGED_MODES = (Mode.REGULAR, Mode.REVERSED, Mode.STANDING)
 
 
@@ -62,6 +63,9 @@ class TaskCfg:
     critic_sees_physics: bool = False
     """The critic also sees the noise-free gyro, joint velocities and gravity and the randomized
     physics (``sim/randomization.py``'s ``drawn_physics``): ``PHYSICS_PRIVILEGED_DIM`` more inputs."""
+    actor_sees_physics: bool = False
+    """The actor also reads the randomized physics (``drawn_physics``, ``DRAWN_PHYSICS_DIM`` inputs after
+    the history): a privileged teacher for ``gyf train distill``, not a policy a robot can run."""
 
 
 @dataclass
@@ -91,6 +95,7 @@ class RLTask:
         self.n = cfg.env.sim.num_envs
         self.num_obs = OBS_DIM * cfg.env.obs_history_steps  # 138 with the paper's 3 steps
         self.num_privileged = PRIVILEGED_DIM + (PHYSICS_PRIVILEGED_DIM if cfg.critic_sees_physics else 0)
+        self.num_actor_physics = DRAWN_PHYSICS_DIM if cfg.actor_sees_physics else 0
         self.max_episode_length = int(round(cfg.episode_s / CONTROL_DT_S))
         sim = self.env.sim
         ref, xp = sim.ref, sim.xp
@@ -164,6 +169,10 @@ class RLTask:
             out[:, p + 15 : p + 18] = projected_gravity(s.qpos[:, 3:7])
             out[:, p + 18 : p + 26] = drawn_physics(s)
         return out
+
+    def actor_physics(self) -> np.ndarray:
+        """The drawn physics an ``actor_sees_physics`` actor reads, (n, DRAWN_PHYSICS_DIM)."""
+        return drawn_physics(self.env.sim)
 
     # --- stepping --------------------------------------------------------------------
     def step(self, u: np.ndarray) -> TaskStep:

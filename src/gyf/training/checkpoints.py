@@ -13,7 +13,7 @@ from gyf.files import sha256_file
 from gyf.policy_store import read_torch_file, shipped_policy_path
 from gyf.robot.go1_model import IMPRATIO
 from gyf.tasks.observations import ANG_VEL, GRAVITY, JOINT_VEL, OBS_DIM
-from gyf.tasks.rl_task import PHYSICS_PRIVILEGED_DIM
+from gyf.tasks.rl_task import DRAWN_PHYSICS_DIM, PHYSICS_PRIVILEGED_DIM
 
 
 def load_checkpoint(path: Path) -> dict:
@@ -140,6 +140,45 @@ def widen_critic(loaded: dict, inputs: int) -> dict:
             sd[name] = torch.cat([t, t[:, sensed], t.new_full((1, drawn), fill)], dim=1)
     out["critic_state_dict"] = sd
     return out
+
+
+def reads_physics(loaded: dict) -> bool:
+    """Whether a checkpoint's actor reads the drawn physics after its history (``actor_sees_physics``)."""
+    return bool(loaded["train_cfg"].get("task", {}).get("actor_sees_physics", False))
+
+
+def widen_actor_physics(loaded: dict) -> dict:
+    """A checkpoint's actor and critic re-expressed with ``actor_sees_physics``'s drawn physics as their
+    last ``DRAWN_PHYSICS_DIM`` inputs: zero first-layer weights and a normalizer of mean 0 and std 1 (the
+    draws are scaled to about unit range), so both are the checkpoint's until training moves them.
+    The optimizer state is not carried over."""
+    out = {k: v for k, v in loaded.items() if k != "optimizer_state_dict"}
+    for key in ("actor_state_dict", "critic_state_dict"):
+        sd = dict(loaded[key])
+        w = sd["mlp.0.weight"]  # (hidden, inputs)
+        sd["mlp.0.weight"] = torch.cat([w, w.new_zeros(w.shape[0], DRAWN_PHYSICS_DIM)], dim=1)
+        for stat, fill in (("_mean", 0.0), ("_var", 1.0), ("_std", 1.0)):
+            name = f"obs_normalizer.{stat}"
+            if name in sd:
+                sd[name] = torch.cat([sd[name], sd[name].new_full((1, DRAWN_PHYSICS_DIM), fill)], dim=1)
+        out[key] = sd
+    out["obs_dim"] = int(loaded["obs_dim"]) + DRAWN_PHYSICS_DIM
+    return out
+
+
+def without_actor_physics(loaded: dict) -> dict:
+    """A privileged teacher's actor without its drawn-physics inputs: a policy on the history alone,
+    acting as the teacher would on the robot its normalizer's mean describes (the average draw)."""
+    sd = dict(loaded["actor_state_dict"])
+    keep = int(loaded["obs_dim"]) - DRAWN_PHYSICS_DIM
+    sd["mlp.0.weight"] = sd["mlp.0.weight"][:, :keep]
+    for stat in ("_mean", "_var", "_std"):
+        name = f"obs_normalizer.{stat}"
+        if name in sd:
+            sd[name] = sd[name][:, :keep]
+    record = dict(loaded["train_cfg"])
+    record["task"] = {**record.get("task", {}), "actor_sees_physics": False}
+    return {**loaded, "actor_state_dict": sd, "obs_dim": keep, "train_cfg": record}
 
 
 def check_init_checkpoint(path: Path) -> None:

@@ -126,6 +126,7 @@ def effective_ppo(ppo: PPOCfg, native_bf16: bool) -> PPOCfg:
 def rsl_rl_cfg(cfg: TrainCfg) -> dict:
     """The train_cfg dict of rsl-rl 5.x (PPO.construct_algorithm)."""
     p = cfg.policy
+    physics = ["physics"] if cfg.task.actor_sees_physics else []
     return {
         "algorithm": {"class_name": "PPO", **asdict(cfg.ppo)},
         "actor": {
@@ -141,8 +142,8 @@ def rsl_rl_cfg(cfg: TrainCfg) -> dict:
             "activation": p.activation,
             "obs_normalization": p.obs_normalization,
         },
-        # Asymmetric actor-critic: the critic also sees the privileged state.
-        "obs_groups": {"actor": ["policy"], "critic": ["policy", "privileged"]},
+        # Asymmetric actor-critic: the critic also sees the privileged state (a teacher's actor, the physics).
+        "obs_groups": {"actor": ["policy", *physics], "critic": ["policy", "privileged", *physics]},
         "num_steps_per_env": cfg.num_steps_per_env,
         "multi_gpu": None,
     }

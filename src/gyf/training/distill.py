@@ -37,8 +37,8 @@ from gyf.progress import LoggedProgress
 from gyf.sim.arrays import to_numpy
 from gyf.tasks.observations import HISTORY, MAX_HISTORY, OBS_DIM, ObsHistory, observation
 from gyf.tasks.registry import task_for
-from gyf.tasks.rl_task import TaskCfg
-from gyf.training.checkpoints import load_checkpoint, widen_history
+from gyf.tasks.rl_task import DRAWN_PHYSICS_DIM, TaskCfg
+from gyf.training.checkpoints import load_checkpoint, reads_physics, widen_history, without_actor_physics
 from gyf.training.config import cfg_to_dict
 
 STUDENT_LATEST = "student_latest.pt"
@@ -92,11 +92,24 @@ class DistillCfg:
 
 
 def widened_student(teacher: Path, steps: int) -> ActorNet:
-    """The teacher checkpoint's actor on ``steps`` history steps (``widen_history``): it acts as the
-    teacher until the regression moves the older steps' weights off zero."""
-    return actor_from_policy_file(
-        policy_file_from_checkpoint(widen_history(load_checkpoint(teacher), steps * OBS_DIM), ""), teacher
-    )
+    """The teacher checkpoint's actor on ``steps`` history steps (``widen_history``), without the drawn
+    physics a privileged teacher reads (``without_actor_physics``): it acts as the teacher (on the
+    average robot, for a privileged one) until the regression moves it."""
+    loaded = load_checkpoint(teacher)
+    if reads_physics(loaded):
+        loaded = without_actor_physics(loaded)
+    return actor_from_policy_file(policy_file_from_checkpoint(widen_history(loaded, steps * OBS_DIM), ""), teacher)
+
+
+def teacher_actor(teacher: Path) -> tuple[ActorNet, int, bool]:
+    """The teacher's actor, the history steps it reads and whether it also reads the drawn physics."""
+    loaded = load_checkpoint(teacher)
+    physics = reads_physics(loaded)
+    data = policy_file_from_checkpoint(loaded, "")
+    net = ActorNet(data["obs_dim"], data["hidden_dims"])
+    net.load_state_dict(data["actor"])
+    net.eval()
+    return net, (data["obs_dim"] - (DRAWN_PHYSICS_DIM if physics else 0)) // OBS_DIM, physics
 
 
 def student_task_cfg(cfg: DistillCfg, teacher_task: TaskCfg) -> TaskCfg:
@@ -109,7 +122,7 @@ def student_task_cfg(cfg: DistillCfg, teacher_task: TaskCfg) -> TaskCfg:
         randomization=replace(env.randomization, enabled=cfg.randomization),
         obs_history_steps=cfg.history_steps,
     )
-    return replace(teacher_task, env=env)
+    return replace(teacher_task, env=env, actor_sees_physics=False)
 
 
 def student_file(student: ActorNet, record: dict, iteration: int, env_steps: int, wall_s: float, optimizer) -> dict:
@@ -161,8 +174,7 @@ def distill(cfg: DistillCfg, teacher_task: TaskCfg, command: str, show_progress:
     """teacher_task: the task config the teacher was trained with (the CLI reads it from its checkpoint)."""
     torch.set_num_threads(cfg.torch_threads)
     torch.manual_seed(cfg.seed)
-    teacher, info = load_actor(cfg.teacher)
-    teacher_steps = info["obs_dim"] // OBS_DIM
+    teacher, teacher_steps, teacher_physics = teacher_actor(cfg.teacher)
     task_cfg = student_task_cfg(cfg, teacher_task)
     start_it, env_steps, wall_before = 0, 0, 0.0
     if cfg.resume is not None:
@@ -182,7 +194,6 @@ def distill(cfg: DistillCfg, teacher_task: TaskCfg, command: str, show_progress:
     record = {
         "task": cfg_to_dict(task_cfg),
         "distill": cfg_to_dict(cfg),
-        "teacher_command": info.get("command", ""),
         "command": command,
     }
     log_dir = Path(cfg.log_dir)
@@ -227,7 +238,10 @@ def distill(cfg: DistillCfg, teacher_task: TaskCfg, command: str, show_progress:
             for _ in range(cfg.num_steps_per_env):
                 x = torch.from_numpy(np.asarray(obs, dtype=np.float32))
                 with torch.inference_mode():
-                    target = teacher(torch.from_numpy(clean.flat().astype(np.float32)))
+                    seen = clean.flat()
+                    if teacher_physics:
+                        seen = np.concatenate([seen, task.actor_physics()], axis=1)
+                    target = teacher(torch.from_numpy(seen.astype(np.float32)))
                     u = student(x)
                 replay.add(x, target)
                 gap += float(((u - target) ** 2).mean()) / cfg.num_steps_per_env

@@ -25,11 +25,19 @@ from rsl_rl.algorithms import PPO
 from torch.utils.tensorboard import SummaryWriter
 
 from gyf.controllers.policy import policy_action_space
+from gyf.errors import UserError
 from gyf.progress import LoggedProgress
 from gyf.tasks.actions import NUM_ACTIONS, action_space_affine
 from gyf.tasks.registry import task_for
-from gyf.tasks.rl_task import RLTask
-from gyf.training.checkpoints import critic_inputs, load_checkpoint, widen_critic, widen_history
+from gyf.tasks.rl_task import DRAWN_PHYSICS_DIM, RLTask
+from gyf.training.checkpoints import (
+    critic_inputs,
+    load_checkpoint,
+    reads_physics,
+    widen_actor_physics,
+    widen_critic,
+    widen_history,
+)
 from gyf.training.config import TrainCfg, cfg_to_dict, device_resident, effective_ppo, rsl_rl_cfg, run_record
 from gyf.training.vec_env import GyfVecEnv
 
@@ -100,9 +108,17 @@ def convert_actor_action_space(actor: dict, src: str, dst: str) -> dict:
     return out
 
 
-def fit_inputs(loaded: dict, alg: PPO) -> dict:
-    """A checkpoint re-expressed on this run's inputs, where it reads fewer: a longer observation history
-    (``widen_history``), a critic that also sees the physics (``widen_critic``). Unchanged where they match."""
+def fit_inputs(loaded: dict, alg: PPO, actor_physics: bool = False) -> dict:
+    """A checkpoint re-expressed on this run's inputs, where it reads fewer: an actor that reads the drawn
+    physics (``widen_actor_physics``), a longer observation history (``widen_history``), a critic that
+    also sees the physics (``widen_critic``). Unchanged where they match."""
+    if actor_physics and not reads_physics(loaded):
+        if critic_inputs(loaded) + DRAWN_PHYSICS_DIM != alg.critic.obs_dim:
+            raise UserError(
+                "--task.actor-sees-physics from a checkpoint whose critic must also widen: "
+                "give --task.critic-sees-physics to a run of its own first"
+            )
+        loaded = widen_actor_physics(loaded)
     if loaded["obs_dim"] != alg.actor.obs_dim:
         loaded = widen_history(loaded, alg.actor.obs_dim)
     if critic_inputs(loaded) != alg.critic.obs_dim:
@@ -110,10 +126,10 @@ def fit_inputs(loaded: dict, alg: PPO) -> dict:
     return loaded
 
 
-def init_weights(alg: PPO, path: Path, init_std: float | None, action_space: str) -> None:
+def init_weights(alg: PPO, path: Path, init_std: float | None, action_space: str, actor_physics: bool = False) -> None:
     """Actor and critic weights (with normalizers) of another run's checkpoint, its actions carried over
     into this run's action space; optimizer and iteration fresh."""
-    loaded = fit_inputs(dict(load_checkpoint(path)), alg)  # its actor is replaced below
+    loaded = fit_inputs(dict(load_checkpoint(path)), alg, actor_physics)  # its actor is replaced below
     src = policy_action_space(loaded)
     loaded["actor_state_dict"] = convert_actor_action_space(loaded["actor_state_dict"], src, action_space)
     alg.load(loaded, {"actor": True, "critic": True}, strict=True)
@@ -155,7 +171,7 @@ def train(cfg: TrainCfg, show_progress: bool = True) -> TrainReport:
     # A resumed segment draws a new stream of starts, still fixed by (seed, iteration).
     env, alg = build(cfg, seed_offset=start_it)
     if loaded is not None:
-        fitted = fit_inputs(loaded, alg)
+        fitted = fit_inputs(loaded, alg, cfg.task.actor_sees_physics)
         if fitted is loaded:
             alg.load(loaded, None, strict=True)
         else:  # resumed on wider inputs: the optimizer starts afresh at the checkpoint's rate
@@ -166,7 +182,7 @@ def train(cfg: TrainCfg, show_progress: bool = True) -> TrainReport:
         if cfg.ppo.schedule == "fixed":  # the configured rate, not the one the checkpoint's optimizer ended at
             set_learning_rate(alg, cfg.ppo.learning_rate)
     elif cfg.init_from is not None:
-        init_weights(alg, Path(cfg.init_from), cfg.init_std, cfg.task.action_space)
+        init_weights(alg, Path(cfg.init_from), cfg.init_std, cfg.task.action_space, cfg.task.actor_sees_physics)
     warmup_end = start_it + cfg.critic_warmup_iterations
     schedule, learning_rate = alg.schedule, alg.learning_rate  # what the run goes on with after the warm-up
     if cfg.critic_warmup_iterations:

@@ -1,7 +1,7 @@
 """rsl-rl's ``VecEnv`` over a gyf task (numpy or torch inside, torch at the boundary).
 
 Observations are a TensorDict with the groups ``policy`` (n, 138) and
-``privileged`` (n, P). Every step returns newly allocated tensors: rsl-rl's PPO
+``privileged`` (n, P), and ``physics`` (n, 8) for a task whose actor reads the drawn physics. Every step returns newly allocated tensors: rsl-rl's PPO
 keeps references to the observations between ``act()`` and ``env.step()``.
 
 On the CPU backend the task computes in numpy and the tensors wrap its arrays. On a
@@ -26,12 +26,15 @@ class Task(Protocol):
     ref: object  # an empty array of the task's namespace and device
     num_obs: int
     num_privileged: int
+    num_actor_physics: int
     num_actions: int
     max_episode_length: int
 
     def reset(self) -> tuple[np.ndarray, np.ndarray]: ...
 
     def step(self, u: np.ndarray): ...
+
+    def actor_physics(self) -> np.ndarray: ...
 
 
 class GyfVecEnv(VecEnv):
@@ -52,11 +55,10 @@ class GyfVecEnv(VecEnv):
         return x.to(dtype) if self.resident else torch.from_numpy(x.astype(HOST_DTYPES[dtype]))
 
     def _pack(self, obs, priv) -> TensorDict:
-        return TensorDict(
-            {"policy": self._tensor(obs), "privileged": self._tensor(priv)},
-            batch_size=[self.num_envs],
-            device=self.device,
-        )
+        groups = {"policy": self._tensor(obs), "privileged": self._tensor(priv)}
+        if self.task.num_actor_physics:  # a privileged teacher's extra inputs
+            groups["physics"] = self._tensor(self.task.actor_physics())
+        return TensorDict(groups, batch_size=[self.num_envs], device=self.device)
 
     def get_observations(self) -> TensorDict:
         return self._obs
