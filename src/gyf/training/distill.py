@@ -9,6 +9,9 @@ labelled with the teacher's action on the same state's noise-free 3-step history
 mistakes are labelled too (Ross et al. 2011), and regression, unlike PPO, gets an answer for every
 input, so the older history steps learn their weights.
 
+A privileged teacher (``--task.actor-sees-physics``) also reads the physics its robot was drawn
+with; the student, which reads only the history, has to infer them from it (Lee et al. 2020).
+
 The student starts as the teacher: the teacher's weights on the newest steps, zero on the older ones
 (``widened_student``). Its file is a policy file, so ``gyf eval --checkpoint`` and ``gyf ship`` read it.
 """
@@ -282,7 +285,7 @@ def distill(cfg: DistillCfg, teacher_task: TaskCfg, command: str, show_progress:
                 completed=it,
                 status=f"{batch / (t1 - t0):,.0f} samples/s  action rmse {gap**0.5:.4f}  success {success:.2f}",
             )
-            if time.perf_counter() - last_ckpt >= 60.0 * cfg.checkpoint_every_min or it == cfg.max_iterations:
+            if time.perf_counter() - last_ckpt >= 60.0 * cfg.checkpoint_every_min:  # the last one follows the loop
                 _save(path, student_file(student, record, it, env_steps, wall, optimizer))
                 last_ckpt = time.perf_counter()
     for sig, handler in previous.items():

@@ -1,8 +1,9 @@
 """rsl-rl's ``VecEnv`` over a gyf task (numpy or torch inside, torch at the boundary).
 
 Observations are a TensorDict with the groups ``policy`` (n, 138) and
-``privileged`` (n, P), and ``physics`` (n, 8) for a task whose actor reads the drawn physics. Every step returns newly allocated tensors: rsl-rl's PPO
-keeps references to the observations between ``act()`` and ``env.step()``.
+``privileged`` (n, P), and ``physics`` (n, 8) where the task's actor reads the drawn physics.
+Every step returns newly allocated tensors: rsl-rl's PPO keeps references to the observations
+between ``act()`` and ``env.step()``.
 
 On the CPU backend the task computes in numpy and the tensors wrap its arrays. On a
 device-resident MJX backend (``SimCfg.resident``) it computes in torch on the device, and
