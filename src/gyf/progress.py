@@ -11,7 +11,15 @@ import math
 import time
 from datetime import timedelta
 
-from rich.progress import Progress, TaskID
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TaskID,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
 
 PLAIN_LINE_EVERY_S = 60.0
 
@@ -55,3 +63,16 @@ class LoggedProgress(Progress):
             markup=False,
             soft_wrap=True,  # one line in the log, whatever the console's width
         )
+
+
+def iteration_progress(show: bool) -> LoggedProgress:
+    """A progress display counting a training run's iterations, with a ``status`` field per task."""
+    return LoggedProgress(
+        TextColumn("[bold]{task.description}[/]"),
+        MofNCompleteColumn(),
+        BarColumn(),
+        TextColumn("{task.fields[status]}"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        disable=not show,
+    )

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import math
 import signal
-import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -32,6 +31,7 @@ import numpy as np
 from gyf.runtime.manifest import Manifest
 from gyf.runtime.policy_runtime import Decision, GuardianPolicy, RobotState, observation
 from gyf.runtime.runlog import FAULT_CODE, RunLog
+from gyf.stop_signals import StopSignals
 
 DAMPING_CHOICE = -1
 TARGET_SLACK_RAD = 1e-3  # float32 rounding of a clipped target; within it the clamp applies, past it damping
@@ -140,27 +140,6 @@ def decision_fault(d: Decision, m: Manifest) -> str | None:
     return None
 
 
-class _Stop:
-    """SIGINT/SIGTERM set a flag the loop polls (installed only from the main thread)."""
-
-    def __init__(self):
-        self.signum: int | None = None
-        self._old: dict[int, object] = {}
-
-    def __enter__(self):
-        if threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                self._old[sig] = signal.signal(sig, self._handle)
-        return self
-
-    def _handle(self, signum, frame) -> None:
-        self.signum = signum
-
-    def __exit__(self, *exc):
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
-
-
 def _sleep_until(t: float) -> None:
     dt = t - time.monotonic()
     if dt > 0:
@@ -198,7 +177,7 @@ def run(
     t_start = time.monotonic()
     t_next = t_start
     t_prev = t_start
-    with _Stop() as stop:
+    with StopSignals() as stop:
         try:
             while True:
                 _sleep_until(t_next)
@@ -207,7 +186,7 @@ def run(
                 rec = log.clear() if log else None
                 inference = 0.0
                 d: Decision | None = None
-                if stop.signum is not None and stop_t is None:
+                if stop.requested and stop_t is None:
                     stop_t = t0
                     if fault == "none":
                         fault, message = "stop_signal", f"stopped by {signal.Signals(stop.signum).name}: damping"

@@ -181,6 +181,13 @@ def without_actor_physics(loaded: dict) -> dict:
     return {**loaded, "actor_state_dict": sd, "obs_dim": keep, "train_cfg": record}
 
 
+def save_whole(path: Path, data: dict) -> None:
+    """``torch.save`` through a temporary file: a run stopped mid-write never leaves half a checkpoint."""
+    tmp = path.with_suffix(".tmp")
+    torch.save(data, tmp)
+    tmp.replace(path)
+
+
 def check_init_checkpoint(path: Path) -> None:
     """--init-from needs an rsl-rl training checkpoint (actor and critic)."""
     data = load_checkpoint(path)

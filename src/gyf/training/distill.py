@@ -20,14 +20,12 @@ from __future__ import annotations
 
 import csv
 import json
-import signal
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 import torch
-from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from gyf.controllers.policy import (
     ActorNet,
@@ -36,12 +34,19 @@ from gyf.controllers.policy import (
     policy_file_from_checkpoint,
 )
 from gyf.errors import ConfigError, UserError
-from gyf.progress import LoggedProgress
+from gyf.progress import iteration_progress
 from gyf.sim.arrays import to_numpy
+from gyf.stop_signals import StopSignals
 from gyf.tasks.observations import HISTORY, MAX_HISTORY, OBS_DIM, ObsHistory, observation
 from gyf.tasks.registry import task_for
 from gyf.tasks.rl_task import DRAWN_PHYSICS_DIM, TaskCfg
-from gyf.training.checkpoints import load_checkpoint, reads_physics, widen_history, without_actor_physics
+from gyf.training.checkpoints import (
+    load_checkpoint,
+    reads_physics,
+    save_whole,
+    widen_history,
+    without_actor_physics,
+)
 from gyf.training.config import cfg_to_dict
 
 STUDENT_LATEST = "student_latest.pt"
@@ -215,26 +220,13 @@ def distill(cfg: DistillCfg, teacher_task: TaskCfg, command: str, show_progress:
     writer = csv.writer(curve)
     if curve.tell() == 0:
         writer.writerow(DISTILL_COLUMNS)
-    stop = {"requested": False}
-
-    def request_stop(signum, frame):
-        stop["requested"] = True
-
-    previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGTERM, signal.SIGINT)}
     seg_start = last_ckpt = time.perf_counter()
     it = start_it
     path = log_dir / STUDENT_LATEST
-    with LoggedProgress(
-        TextColumn("[bold]{task.description}[/]"),
-        MofNCompleteColumn(),
-        BarColumn(),
-        TextColumn("{task.fields[status]}"),
-        TimeElapsedColumn(),
-        TimeRemainingColumn(),
-        disable=not show_progress,
-    ) as progress:
+    # SIGTERM/SIGINT finish the current iteration, write the student and return.
+    with StopSignals() as stop, iteration_progress(show_progress) as progress:
         bar = progress.add_task("distill it", total=cfg.max_iterations, completed=start_it, status="")
-        while it < cfg.max_iterations and not stop["requested"]:
+        while it < cfg.max_iterations and not stop.requested:
             t0 = time.perf_counter()
             succeeded = timed_out = failed = 0.0
             gap = 0.0  # the student's actions against the labels as it stepped, before this iteration's update
@@ -286,13 +278,11 @@ def distill(cfg: DistillCfg, teacher_task: TaskCfg, command: str, show_progress:
                 status=f"{batch / (t1 - t0):,.0f} samples/s  action rmse {gap**0.5:.4f}  success {success:.2f}",
             )
             if time.perf_counter() - last_ckpt >= 60.0 * cfg.checkpoint_every_min:  # the last one follows the loop
-                _save(path, student_file(student, record, it, env_steps, wall, optimizer))
+                save_whole(path, student_file(student, record, it, env_steps, wall, optimizer))
                 last_ckpt = time.perf_counter()
-    for sig, handler in previous.items():
-        signal.signal(sig, handler)
     curve.close()
     wall = wall_before + (time.perf_counter() - seg_start)
-    _save(path, student_file(student, record, it, env_steps, wall, optimizer))
+    save_whole(path, student_file(student, record, it, env_steps, wall, optimizer))
     return DistillReport(it, env_steps, wall, path)
 
 
@@ -300,9 +290,3 @@ def _clean_obs(env) -> np.ndarray:
     """o_k (n, 46) as the environment's last observation without its noise."""
     s = env.sim
     return observation(s.qpos[:, :19], s.qvel[:, :18], env.foot_contact, s.last_action)
-
-
-def _save(path: Path, data: dict) -> None:
-    tmp = path.with_suffix(".tmp")
-    torch.save(data, tmp)
-    tmp.replace(path)  # never leave a half-written file behind

@@ -12,7 +12,6 @@ import contextlib
 import csv
 import io
 import json
-import signal
 import time
 from collections import defaultdict
 from dataclasses import dataclass, replace
@@ -20,13 +19,13 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rsl_rl.algorithms import PPO
 from torch.utils.tensorboard import SummaryWriter
 
 from gyf.controllers.policy import policy_action_space
 from gyf.errors import UserError
-from gyf.progress import LoggedProgress
+from gyf.progress import iteration_progress
+from gyf.stop_signals import StopSignals
 from gyf.tasks.actions import NUM_ACTIONS, action_space_affine
 from gyf.tasks.registry import task_for
 from gyf.tasks.rl_task import DRAWN_PHYSICS_DIM, RLTask
@@ -34,6 +33,7 @@ from gyf.training.checkpoints import (
     critic_inputs,
     load_checkpoint,
     reads_physics,
+    save_whole,
     widen_actor_physics,
     widen_critic,
     widen_history,
@@ -87,9 +87,7 @@ def save_checkpoint(path: Path, alg: PPO, record: dict, iteration: int, env_step
         obs_dim=alg.actor.obs_dim,
         num_actions=NUM_ACTIONS,
     )
-    tmp = path.with_suffix(".tmp")
-    torch.save(state, tmp)
-    tmp.replace(path)  # never leave a half-written checkpoint behind
+    save_whole(path, state)
 
 
 def convert_actor_action_space(actor: dict, src: str, dst: str) -> dict:
@@ -204,21 +202,7 @@ def train(cfg: TrainCfg, show_progress: bool = True) -> TrainReport:
     alg.train_mode()
     it = start_it
     # SIGTERM/SIGINT finish the current iteration, write the checkpoint and return.
-    stop = {"requested": False}
-
-    def request_stop(signum, frame):
-        stop["requested"] = True
-
-    previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGTERM, signal.SIGINT)}
-    with LoggedProgress(
-        TextColumn("[bold]{task.description}[/]"),
-        MofNCompleteColumn(),
-        BarColumn(),
-        TextColumn("{task.fields[status]}"),
-        TimeElapsedColumn(),
-        TimeRemainingColumn(),
-        disable=not show_progress,
-    ) as progress:
+    with StopSignals() as stop, iteration_progress(show_progress) as progress:
         bar = progress.add_task("train it", total=cfg.max_iterations, completed=start_it, status="")
         while it < cfg.max_iterations:
             t0 = time.perf_counter()
@@ -289,7 +273,7 @@ def train(cfg: TrainCfg, show_progress: bool = True) -> TrainReport:
             )
             now = time.perf_counter()
             due = now - last_ckpt >= 60.0 * cfg.checkpoint_every_min
-            if due or it == cfg.max_iterations or stop["requested"]:
+            if due or it == cfg.max_iterations or stop.requested:
                 warming = it < warmup_end
                 if warming:  # the checkpoint carries the rate the run goes on with, not the warm-up's
                     set_learning_rate(alg, learning_rate)
@@ -297,10 +281,8 @@ def train(cfg: TrainCfg, show_progress: bool = True) -> TrainReport:
                 if warming:
                     set_learning_rate(alg, cfg.critic_warmup_lr)
                 last_ckpt = now
-            if stop["requested"]:
+            if stop.requested:
                 break
-    for sig, handler in previous.items():
-        signal.signal(sig, handler)
     writer.close()
     curve.close()
     seg = time.perf_counter() - seg_start
