@@ -81,10 +81,13 @@ def test_distillation_is_seeded_resumes_and_writes_a_policy_file(tmp_path):
     for k in sa["actor"]:
         torch.testing.assert_close(sa["actor"][k], sb["actor"][k], rtol=0, atol=0)
     assert a.iterations == 2 and a.env_steps == 2 * 5 * 8
-    r = distill(tiny(tmp_path / "a", resume=a.student, max_iterations=3), teacher_task(), "t")
+    r = distill(tiny(tmp_path / "a", resume=a.student, max_iterations=3, learning_rate=1e-4), teacher_task(), "t")
     assert r.iterations == 3 and r.env_steps == 3 * 5 * 8
     rows = list(csv.DictReader(open(tmp_path / "a" / "progress.csv")))
     assert [int(row["iteration"]) for row in rows] == [1, 2, 3]
+    assert [float(row["learning_rate"]) for row in rows] == [3e-4, 3e-4, 1e-4]
+    saved = torch.load(r.student, weights_only=False)["optimizer_state_dict"]
+    assert [g["lr"] for g in saved["param_groups"]] == [1e-4]  # the resumed run stepped at its own rate
     _, info = load_actor(r.student)
     assert info["obs_dim"] == 460 and info["train_cfg"]["task"]["env"]["obs_history_steps"] == 10
     assert info["train_cfg"]["task"]["action_space"] == "offset"  # the teacher's

@@ -199,6 +199,8 @@ def distill(cfg: DistillCfg, teacher_task: TaskCfg, command: str, show_progress:
     optimizer = torch.optim.Adam(params, lr=cfg.learning_rate)
     if cfg.resume is not None:
         optimizer.load_state_dict(saved["optimizer_state_dict"])
+        for group in optimizer.param_groups:  # the saved state carries its run's rate; this run's wins
+            group["lr"] = cfg.learning_rate
     record = {
         "task": cfg_to_dict(task_cfg),
         "distill": cfg_to_dict(cfg),
