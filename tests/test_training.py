@@ -12,7 +12,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from gyf.controllers.policy import PolicyController, load_actor
+from gyf.controllers.policy import PolicyController, load_actor, policy_action_space
 from gyf.errors import ConfigError, PolicyLoadError, UserError
 from gyf.evaluation.runner import run_rollouts
 from gyf.files import sha256_file
@@ -406,9 +406,38 @@ def test_fine_tuning_bad_inputs(args, needle):
     assert code == 2 and len(lines) == 1 and needle in lines[0], lines
 
 
-def test_init_from_a_policy_file_is_rejected():
-    code, lines = run_cli("train", "recovery", "--init-from", str(shipped_policy_path("transition")))
-    assert code == 2 and len(lines) == 1 and "not a training checkpoint" in lines[0], lines
+@pytest.mark.parametrize("flags", [[], ["--init-std", "0.1"], ["--critic-warmup-iterations", "5"]])
+def test_init_from_a_policy_file_needs_a_std_and_a_critic_warmup(flags):
+    code, lines = run_cli("train", "recovery", "--init-from", str(shipped_policy_path("transition")), *flags)
+    assert code == 2 and len(lines) == 1 and "is a policy file" in lines[0], lines
+
+
+def test_init_from_a_policy_file_starts_as_that_policy_with_a_fresh_critic(tmp_path):
+    """The PPO actor acts as the policy file's net (a distilled student's, say), explores at --init-std
+    and keeps the run's freshly built critic for the warm-up to fit."""
+    path = shipped_policy_path("transition")
+    net, info = load_actor(path)
+    cfg = TRAIN_CFGS["recovery"](
+        task=RecoveryTaskCfg(env=training_env(8), episode_s=0.2, action_space=policy_action_space(info)),
+        max_iterations=1,
+        log_dir=tmp_path,
+    )
+    env, alg = build(cfg)
+    fresh_critic = {k: v.clone() for k, v in alg.critic.state_dict().items()}
+    init_weights(alg, path, 0.12, cfg.task.action_space)
+    obs = torch.randn(6, info["obs_dim"])
+    with torch.no_grad():
+        got = alg.actor(TensorDict({"policy": obs}, batch_size=[6]), stochastic_output=False)
+        torch.testing.assert_close(got, net(obs))
+    assert torch.allclose(alg.actor.state_dict()["distribution.std_param"], torch.full((12,), 0.12))
+    assert int(alg.actor.state_dict()["obs_normalizer.count"]) == info["env_steps"]
+    for k, v in alg.critic.state_dict().items():
+        torch.testing.assert_close(v, fresh_critic[k])
+    # On another history length it says so instead of loading half a network.
+    longer = TRAIN_CFGS["recovery"](task=replace(cfg.task, env=replace(cfg.task.env, obs_history_steps=5)))
+    _, alg5 = build(longer)
+    with pytest.raises(UserError, match="is fine-tuned on its own inputs"):
+        init_weights(alg5, path, 0.12, cfg.task.action_space)
 
 
 def test_a_fallen_standing_episode_ends_without_bootstrapping():

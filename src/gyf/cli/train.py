@@ -45,7 +45,7 @@ def train_tasks() -> tuple[str, ...]:
 
 def run_train(cfg) -> None:
     from gyf.tasks.scenarios import SCENARIOS
-    from gyf.training.checkpoints import check_init_checkpoint, check_resume_model
+    from gyf.training.checkpoints import check_init_from, check_resume_model
     from gyf.training.trainer import train
 
     if cfg.max_iterations <= 0 or cfg.num_steps_per_env <= 0:
@@ -60,7 +60,7 @@ def run_train(cfg) -> None:
     if cfg.init_from is not None:
         if cfg.resume is not None:
             raise UserError("--init-from starts a new run and --resume continues one: give one of them")
-        check_init_checkpoint(Path(cfg.init_from))
+        check_init_from(Path(cfg.init_from), cfg.init_std, cfg.critic_warmup_iterations)
     if cfg.init_std is not None and cfg.init_std <= 0:
         raise UserError(f"--init-std must be positive, got {cfg.init_std}")
     if cfg.critic_warmup_iterations < 0 or not cfg.critic_warmup_lr > 0:
@@ -128,7 +128,7 @@ def teacher_task_cfg(teacher: Path, task: str):
 def run_train_distill(cfg, command: str) -> None:
     """``gyf train distill``: DAgger from a teacher checkpoint onto a student (gyf/training/distill.py)."""
     from gyf.tasks.registry import TASKS
-    from gyf.training.checkpoints import check_init_checkpoint
+    from gyf.training.checkpoints import check_training_checkpoint
     from gyf.training.distill import distill
 
     if cfg.task not in TASKS:
@@ -136,7 +136,7 @@ def run_train_distill(cfg, command: str) -> None:
     for what, path in (("teacher", cfg.teacher), ("student", cfg.resume)):
         if path is not None and not Path(path).is_file():
             raise UserError(f"{what} {str(path)!r} not found")
-    check_init_checkpoint(Path(cfg.teacher))
+    check_training_checkpoint(Path(cfg.teacher))
     teacher_task = teacher_task_cfg(Path(cfg.teacher), cfg.task)
     check_model_file(teacher_task.model_file)
     check_writable_dir(Path(cfg.log_dir))

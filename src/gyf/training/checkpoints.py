@@ -188,11 +188,43 @@ def save_whole(path: Path, data: dict) -> None:
     tmp.replace(path)
 
 
-def check_init_checkpoint(path: Path) -> None:
-    """--init-from needs an rsl-rl training checkpoint (actor and critic)."""
+def is_policy_file(data: dict) -> bool:
+    """Whether a file read by ``load_checkpoint`` is a policy file (an actor, no critic: a shipped policy,
+    a distilled student) rather than an rsl-rl training checkpoint."""
+    return "actor" in data and "critic_state_dict" not in data
+
+
+def check_training_checkpoint(path: Path) -> None:
+    """A distillation teacher must be an rsl-rl training checkpoint (actor and critic)."""
     data = load_checkpoint(path)
     if not isinstance(data, dict) or "critic_state_dict" not in data:
         raise UserError(f"{str(path)!r} is not a training checkpoint (a shipped policy file has no critic)")
+
+
+def check_init_from(path: Path, init_std: float | None, critic_warmup_iterations: int) -> None:
+    """--init-from needs an rsl-rl training checkpoint, or a policy file with an action std to explore at
+    and a warm-up for the critic it lacks."""
+    data = load_checkpoint(path)
+    if not isinstance(data, dict) or not ("critic_state_dict" in data or "actor" in data):
+        raise UserError(f"{str(path)!r} is neither a training checkpoint nor a policy file")
+    if is_policy_file(data) and (init_std is None or critic_warmup_iterations <= 0):
+        raise UserError(
+            f"{str(path)!r} is a policy file (an actor with no critic and no action std): give --init-std and "
+            "--critic-warmup-iterations N, so that the fresh critic learns before the actor follows it"
+        )
+
+
+def actor_state_from_policy_file(policy: dict, template: dict) -> dict:
+    """A policy file's actor as an rsl-rl actor state dict, ``template`` (the run's fresh actor's) giving
+    the keys it lacks (the action std). Its normalizer counts the samples the policy was trained on, so
+    that the fine-tune's first batches move the statistics the policy was fitted to only slightly."""
+    sd = dict(template)
+    sd.update({k: v for k, v in policy["actor"].items() if k.startswith("mlp.")})
+    std = policy["actor"]["obs_std"]
+    sd["obs_normalizer._mean"], sd["obs_normalizer._std"] = policy["actor"]["obs_mean"], std
+    sd["obs_normalizer._var"] = std * std
+    sd["obs_normalizer.count"] = torch.tensor(max(int(policy.get("env_steps", 0)), 1), dtype=torch.long)
+    return sd
 
 
 def ship(checkpoint: Path, name: str, command: str) -> tuple[Path, dict]:

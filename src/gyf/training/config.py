@@ -64,7 +64,8 @@ class TrainCfg:
     resume: Path | None = None
     """Checkpoint to continue from (its config is the default for every other flag)."""
     init_from: Path | None = None
-    """Start a new run from this checkpoint's (or policy file's) weights: fine-tuning, iteration 0."""
+    """Start a new run from this checkpoint's weights: fine-tuning, iteration 0. A policy file (a shipped
+    policy, a distilled student) gives the actor alone and needs --init-std and a critic warm-up."""
     init_std: float | None = None
     """With --init-from or --resume: reset the action noise to this std (default: keep the checkpoint's)."""
     critic_warmup_iterations: int = 0

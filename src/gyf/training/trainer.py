@@ -30,7 +30,9 @@ from gyf.tasks.actions import NUM_ACTIONS, action_space_affine
 from gyf.tasks.registry import task_for
 from gyf.tasks.rl_task import DRAWN_PHYSICS_DIM, RLTask
 from gyf.training.checkpoints import (
+    actor_state_from_policy_file,
     critic_inputs,
+    is_policy_file,
     load_checkpoint,
     reads_physics,
     save_whole,
@@ -126,11 +128,23 @@ def fit_inputs(loaded: dict, alg: PPO, actor_physics: bool = False) -> dict:
 
 def init_weights(alg: PPO, path: Path, init_std: float | None, action_space: str, actor_physics: bool = False) -> None:
     """Actor and critic weights (with normalizers) of another run's checkpoint, its actions carried over
-    into this run's action space; optimizer and iteration fresh."""
-    loaded = fit_inputs(dict(load_checkpoint(path)), alg, actor_physics)  # its actor is replaced below
-    src = policy_action_space(loaded)
+    into this run's action space; optimizer and iteration fresh. From a policy file (a distilled
+    student), the actor alone: the critic starts fresh, for the run's critic warm-up to fit."""
+    data = load_checkpoint(path)
+    if is_policy_file(data):
+        if data["obs_dim"] != alg.actor.obs_dim or actor_physics:
+            raise UserError(
+                f"policy {str(path)!r} reads {data['obs_dim']} inputs, this run's actor {alg.actor.obs_dim}: "
+                "a policy file is fine-tuned on its own inputs (set --task.env.obs-history-steps to its history)"
+            )
+        actor = actor_state_from_policy_file(data, alg.get_policy().state_dict())
+        src = policy_action_space(data)
+        loaded, parts = {"actor_state_dict": actor}, {"actor": True}
+    else:
+        loaded = fit_inputs(dict(data), alg, actor_physics)  # its actor is replaced below
+        src, parts = policy_action_space(loaded), {"actor": True, "critic": True}
     loaded["actor_state_dict"] = convert_actor_action_space(loaded["actor_state_dict"], src, action_space)
-    alg.load(loaded, {"actor": True, "critic": True}, strict=True)
+    alg.load(loaded, parts, strict=True)
     if init_std is not None:
         reset_std(alg, init_std)
 
