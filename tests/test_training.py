@@ -765,3 +765,18 @@ def test_a_run_resumed_with_an_actor_that_reads_the_physics_starts_as_its_checkp
     assert back["obs_dim"] == 138
     for k, v in source["actor_state_dict"].items():
         torch.testing.assert_close(back["actor_state_dict"][k], v, rtol=0, atol=0)
+
+
+def test_a_held_actor_normalizer_keeps_its_statistics_while_the_policy_trains(trained, tmp_path):
+    """--hold-actor-normalizer: the update moves the actor's weights and the critic's normalizer,
+    never the actor's input statistics (here those of a fresh net: mean 0, std 1, no samples)."""
+    report = train(replace(TINY, log_dir=tmp_path, hold_actor_normalizer=True), show_progress=False)
+    held = torch.load(report.checkpoint, weights_only=False)
+    moved = torch.load(trained[1].checkpoint, weights_only=False)
+    actor, critic = held["actor_state_dict"], held["critic_state_dict"]
+    assert torch.equal(actor["obs_normalizer._mean"], torch.zeros_like(actor["obs_normalizer._mean"]))
+    assert torch.equal(actor["obs_normalizer._std"], torch.ones_like(actor["obs_normalizer._std"]))
+    assert int(actor["obs_normalizer.count"]) == 0
+    assert int(critic["obs_normalizer.count"]) == int(moved["actor_state_dict"]["obs_normalizer.count"]) > 0
+    _, fresh = build(TINY)  # the run's starting weights (same seed): the policy itself did train
+    assert not torch.equal(actor["mlp.0.weight"], fresh.actor.state_dict()["mlp.0.weight"])

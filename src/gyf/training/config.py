@@ -73,6 +73,10 @@ class TrainCfg:
     held: a critic widened by ``--task.critic-sees-physics`` learns its new inputs before the policy
     follows its advantages. Not carried over to a later --resume."""
     critic_warmup_lr: float = 3.0e-4
+    hold_actor_normalizer: bool = False
+    """Keep the actor's input normalizer at its starting statistics: a fine-tuned policy whose
+    statistics were fitted to other rollouts (a distilled student's) otherwise changes as they move,
+    with no gradient behind the change."""
 
 
 def _train_cfg_type(name: str, spec: TaskSpec) -> type[TrainCfg]:

@@ -241,6 +241,10 @@ def train(cfg: TrainCfg, show_progress: bool = True) -> TrainReport:
                 if it + 1 == warmup_end:
                     alg.schedule = schedule
                     set_learning_rate(alg, learning_rate)
+            elif cfg.hold_actor_normalizer:
+                held = {k: v.clone() for k, v in alg.actor.obs_normalizer.state_dict().items()}
+                losses = alg.update()
+                alg.actor.obs_normalizer.load_state_dict(held)
             else:
                 losses = alg.update()
             t2 = time.perf_counter()
