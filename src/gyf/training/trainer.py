@@ -162,6 +162,16 @@ def set_learning_rate(alg: PPO, lr: float) -> None:
     alg.learning_rate = lr
 
 
+def update_holding(alg: PPO, held: torch.nn.Module | None) -> dict[str, float]:
+    """One PPO update, ``held`` (a part of the actor, or none) left as it was before it."""
+    if held is None:
+        return alg.update()
+    state = {k: v.clone() for k, v in held.state_dict().items()}
+    losses = alg.update()
+    held.load_state_dict(state)
+    return losses
+
+
 def native_bf16(device: str) -> bool:
     """Whether ``device`` computes bf16 in hardware (a CPU with AVX-512 BF16 or AMX, a recent GPU)."""
     if device.startswith("cuda"):
@@ -234,19 +244,12 @@ def train(cfg: TrainCfg, show_progress: bool = True) -> TrainReport:
                         logs[k].append(v)
                 t1 = time.perf_counter()
                 alg.compute_returns(obs)
-            if it < warmup_end:  # the critic alone: the actor (and its normalizer) as before the update
-                held = {k: v.clone() for k, v in alg.actor.state_dict().items()}
-                losses = alg.update()
-                alg.actor.load_state_dict(held)
-                if it + 1 == warmup_end:
-                    alg.schedule = schedule
-                    set_learning_rate(alg, learning_rate)
-            elif cfg.hold_actor_normalizer:
-                held = {k: v.clone() for k, v in alg.actor.obs_normalizer.state_dict().items()}
-                losses = alg.update()
-                alg.actor.obs_normalizer.load_state_dict(held)
-            else:
-                losses = alg.update()
+            # In the warm-up the critic alone learns: the actor (and its normalizer) as before the update.
+            held = alg.actor if it < warmup_end else alg.actor.obs_normalizer if cfg.hold_actor_normalizer else None
+            losses = update_holding(alg, held)
+            if it + 1 == warmup_end:
+                alg.schedule = schedule
+                set_learning_rate(alg, learning_rate)
             t2 = time.perf_counter()
             it += 1
             env_steps += batch
