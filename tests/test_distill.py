@@ -9,13 +9,22 @@ import pytest
 import torch
 
 from gyf.cli.train import teacher_task_cfg
-from gyf.controllers.policy import load_actor
+from gyf.controllers.policy import ActorNet, load_actor
 from gyf.evaluation.runner import run_rollouts
 from gyf.sim.batch_sim import SimCfg
 from gyf.tasks.fall_env import EnvCfg
 from gyf.tasks.observations import FOOT_CONTACT, LAST_ACTION, NoiseCfg
 from gyf.tasks.standing import StandingTask, StandingTaskCfg
-from gyf.training.distill import DistillCfg, _clean_obs, distill, student_task_cfg, widened_student
+from gyf.training.distill import (
+    DistillCfg,
+    _clean_obs,
+    distill,
+    physics_head,
+    physics_r2,
+    smoothness_loss,
+    student_task_cfg,
+    widened_student,
+)
 from gyf_cli import run_gyf
 
 TEACHER = Path(__file__).resolve().parents[1] / "checkpoints" / "standing_s29q" / "model_latest.pt"
@@ -95,6 +104,66 @@ def test_distillation_is_seeded_resumes_and_writes_a_policy_file(tmp_path):
     assert ev.final_mode.shape == (2,)
 
 
+def test_the_smoothness_loss_is_the_mean_squared_action_step_over_the_pairs():
+    torch.manual_seed(0)
+    net = ActorNet(6, [8])
+    obs, prev = torch.randn(4, 6), torch.randn(4, 6)
+    has_prev = torch.tensor([True, False, True, False])
+    with torch.no_grad():
+        a, b = net(obs), net(prev)
+        by_hand = (((a[0] - b[0]) ** 2).sum() + ((a[2] - b[2]) ** 2).sum()) / (2 * 12)
+        torch.testing.assert_close(smoothness_loss(net, obs, prev, has_prev), by_hand)
+        assert float(smoothness_loss(net, obs, prev, torch.zeros(4, dtype=torch.bool))) == 0.0
+
+
+def test_a_smoothness_weight_makes_the_student_step_less(tmp_path):
+    """The same seeded run with and without the term: the first iteration's rollout is the same
+    student's; after updates weighted heavily towards smoothness, its actions change less per step."""
+    kw = dict(max_iterations=4, learning_rate=1e-3, minibatches=4)
+    distill(tiny(tmp_path / "plain", **kw), teacher_task(), "t")
+    distill(tiny(tmp_path / "smooth", action_smoothness=100.0, **kw), teacher_task(), "t")
+    plain, smooth = (list(csv.DictReader(open(tmp_path / d / "progress.csv"))) for d in ("plain", "smooth"))
+    assert plain[0]["rollout_action_step_rms"] == smooth[0]["rollout_action_step_rms"]
+    assert plain[0]["smoothness_loss"] == "nan" and float(smooth[0]["smoothness_loss"]) > 0
+    assert float(smooth[-1]["rollout_action_step_rms"]) < 0.5 * float(plain[-1]["rollout_action_step_rms"])
+
+
+def test_physics_r2_is_one_for_the_draws_zero_for_their_mean_and_skips_what_never_varies():
+    drawn = torch.tensor([[0.0, 1.0, 5.0], [2.0, -1.0, 5.0], [0.0, 1.0, 5.0], [2.0, -1.0, 5.0]])  # variances 1, 1, 0
+    assert physics_r2(drawn, drawn) == 1.0
+    mean = drawn.mean(dim=0, keepdim=True).expand_as(drawn)
+    assert abs(physics_r2(mean, drawn)) < 1e-6
+    off = drawn + torch.tensor([1.0, 0.0, 0.0])  # error 1 on a column of variance 1, none on the other
+    assert abs(physics_r2(off, drawn) - 0.5) < 1e-6
+
+
+def test_the_physics_head_reads_the_second_hidden_layer_and_resumes_with_the_student(tmp_path):
+    """P1's student [512, 256, 128]: the head maps 256 features to the 8 draws. It is saved beside
+    the actor, comes back on resume, and a run without the term resumes the same file without it."""
+    p1 = TEACHER.parents[1] / "standing_p1" / "model_latest.pt"
+    head = physics_head(widened_student(p1, 3))
+    assert (head.in_features, head.out_features) == (256, 8)
+    task = teacher_task_cfg(p1, "standing")
+    a = distill(tiny(tmp_path, teacher=p1, history_steps=3, physics_estimation=0.1), task, "t")
+    first = torch.load(a.student, weights_only=False)
+    rows = list(csv.DictReader(open(tmp_path / "progress.csv")))
+    assert all(np.isfinite(float(r["physics_r2"])) for r in rows)
+    assert len(first["optimizer_state_dict"]["param_groups"]) == 2
+    b = distill(tiny(tmp_path, teacher=p1, history_steps=3, resume=a.student, max_iterations=3), task, "t")
+    second = torch.load(b.student, weights_only=False)
+    assert "physics_head" not in second and len(second["optimizer_state_dict"]["param_groups"]) == 1
+    c = distill(
+        tiny(tmp_path, teacher=p1, history_steps=3, resume=a.student, max_iterations=3, physics_estimation=0.1),
+        task,
+        "t",
+    )
+    third = torch.load(c.student, weights_only=False)
+    moved = third["physics_head"]["weight"] - first["physics_head"]["weight"]
+    assert 0 < float(moved.abs().max()) < 0.01  # it went on from the saved head, not a fresh one
+    student, _ = load_actor(c.student)  # the head is not part of the policy
+    assert student.obs_mean.shape == (1, 138)
+
+
 def test_the_students_task_is_the_teachers_in_this_runs_environment():
     cfg = student_task_cfg(DistillCfg(num_envs=16, history_steps=7, randomization=False), teacher_task())
     assert cfg.stance == "straight" and cfg.scenario == "train_standing_nudged"  # S29q's
@@ -110,6 +179,8 @@ def test_the_students_task_is_the_teachers_in_this_runs_environment():
         (["--teacher", "src/gyf/policies/standing.pt"], "is not a training checkpoint"),
         (["--task", "juggling"], "unknown task 'juggling'"),
         (["--learning-rate", "0"], "--learning-rate must be positive"),
+        (["--action-smoothness", "-1"], "--action-smoothness must be non-negative, got -1.0"),
+        (["--physics-estimation", "1", "--no-randomization"], "--physics-estimation needs the randomization"),
     ],
 )
 def test_bad_input_is_one_line(args, needle):

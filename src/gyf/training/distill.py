@@ -28,6 +28,7 @@ import numpy as np
 import torch
 
 from gyf.controllers.policy import (
+    NORMALIZER_EPS,
     ActorNet,
     actor_from_policy_file,
     load_actor,
@@ -52,8 +53,11 @@ from gyf.training.config import cfg_to_dict
 STUDENT_LATEST = "student_latest.pt"
 DISTILL_COLUMNS = (
     "iteration", "env_steps", "wall_s", "samples_per_s", "loss", "rollout_action_rmse", "success_fraction",
-    "episodes_timed_out", "episodes_failed", "learning_rate",
+    "episodes_timed_out", "episodes_failed", "learning_rate", "rollout_action_step_rms", "smoothness_loss", "physics_r2",
 )  # fmt: skip
+# The student's hidden layer a ``physics_estimation`` head reads: the second, so that two layers
+# can estimate the physics from the history and one more can act on the estimate.
+ESTIMATE_FROM_LAYER = 2
 
 
 @dataclass(frozen=True)
@@ -80,6 +84,16 @@ class DistillCfg:
     """Adam steps per iteration."""
     minibatch_size: int = 8192
     learning_rate: float = 3.0e-4
+    action_smoothness: float = 0.0
+    """Weight of a temporal smoothness term (Mysore et al. 2021, CAPS): the mean squared change of the
+    student's action between consecutive steps of an episode, both recomputed, added to the regression
+    loss. The labels of a balancing teacher jump by tenths of a radian each step; those jumps shake the
+    hind legs' contacts loose on the randomized robots (docs/training.md)."""
+    physics_estimation: float = 0.0
+    """Weight of an auxiliary loss: a linear head on the student's second hidden layer regresses the
+    physics its robot was drawn with (``drawn_physics``), so that the layers the actions read encode
+    what the history tells of them (concurrent estimation, Ji et al. 2022). The head is not part of
+    the policy file's actor; evaluation and export never see it."""
     seed: int = 0
     torch_threads: int = 2
     checkpoint_every_min: float = 5.0
@@ -97,6 +111,12 @@ class DistillCfg:
         for name in (*positive, "minibatch_size", "learning_rate"):
             if not getattr(self, name) > 0:
                 raise ConfigError(DistillCfg, name, f"must be positive, got {getattr(self, name)}")
+        if not self.physics_estimation >= 0:
+            raise ConfigError(DistillCfg, "physics_estimation", f"must be non-negative, got {self.physics_estimation}")
+        if self.physics_estimation > 0 and not self.randomization:
+            raise ConfigError(DistillCfg, "physics_estimation", "needs the randomization: without it every draw is 0")
+        if not self.action_smoothness >= 0:
+            raise ConfigError(DistillCfg, "action_smoothness", f"must be non-negative, got {self.action_smoothness}")
 
 
 def widened_student(teacher: Path, steps: int) -> ActorNet:
@@ -133,10 +153,14 @@ def student_task_cfg(cfg: DistillCfg, teacher_task: TaskCfg) -> TaskCfg:
     return replace(teacher_task, env=env, actor_sees_physics=False)
 
 
-def student_file(student: ActorNet, record: dict, iteration: int, env_steps: int, wall_s: float, optimizer) -> dict:
-    """A policy file (``controllers/policy.py``) with what a resumed run needs besides."""
+def student_file(
+    student: ActorNet, record: dict, iteration: int, env_steps: int, wall_s: float, optimizer, head=None
+) -> dict:
+    """A policy file (``controllers/policy.py``) with what a resumed run needs besides (the physics head)."""
     hidden = [m.out_features for m in student.mlp if isinstance(m, torch.nn.Linear)][:-1]
+    extra = {"physics_head": {k: v.detach().clone() for k, v in head.state_dict().items()}} if head else {}
     return {
+        **extra,
         "actor": {k: v.detach().clone() for k, v in student.state_dict().items()},
         "obs_dim": int(student.obs_mean.shape[1]),
         "num_actions": student.mlp[-1].out_features,
@@ -158,24 +182,71 @@ class DistillReport:
     student: Path
 
 
+@dataclass
+class _Sample:
+    obs: torch.Tensor  # (B, D) the student's readings
+    act: torch.Tensor  # (B, 12) the teacher's labels
+    prev: torch.Tensor | None = None  # (B, D) the readings one step earlier in the same episode
+    has_prev: torch.Tensor | None = None  # (B,) bool: there was such a step
+    physics: torch.Tensor | None = None  # (B, DRAWN_PHYSICS_DIM) the drawn physics
+
+
 class _Replay:
-    """The latest ``capacity`` samples, (obs, teacher action), overwritten oldest first."""
+    """The latest ``capacity`` samples (``_Sample``), overwritten oldest first; ``pairs`` and
+    ``physics`` say whether the optional fields are kept."""
 
-    def __init__(self, capacity: int, obs_dim: int, num_actions: int):
-        self.obs = torch.zeros(capacity, obs_dim)
-        self.act = torch.zeros(capacity, num_actions)
-        self.size = self.head = 0
+    def __init__(self, capacity: int, obs_dim: int, num_actions: int, pairs: bool, physics: bool):
+        self.data = _Sample(torch.zeros(capacity, obs_dim), torch.zeros(capacity, num_actions))
+        if pairs:
+            self.data.prev = torch.zeros(capacity, obs_dim)
+            self.data.has_prev = torch.zeros(capacity, dtype=torch.bool)
+        if physics:
+            self.data.physics = torch.zeros(capacity, DRAWN_PHYSICS_DIM)
+        self.capacity, self.size, self.head = capacity, 0, 0
 
-    def add(self, obs: torch.Tensor, act: torch.Tensor) -> None:
-        k = obs.shape[0]
-        idx = (self.head + torch.arange(k)) % self.obs.shape[0]
-        self.obs[idx], self.act[idx] = obs, act
-        self.head = int((self.head + k) % self.obs.shape[0])
-        self.size = min(self.size + k, self.obs.shape[0])
+    def _kept(self, sample: _Sample):
+        for name in ("obs", "act", "prev", "has_prev", "physics"):
+            if getattr(self.data, name) is not None:
+                yield name, getattr(self.data, name), getattr(sample, name)
 
-    def sample(self, k: int, gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+    def add(self, sample: _Sample) -> None:
+        k = sample.obs.shape[0]
+        idx = (self.head + torch.arange(k)) % self.capacity
+        for _, store, value in self._kept(sample):
+            store[idx] = value
+        self.head = int((self.head + k) % self.capacity)
+        self.size = min(self.size + k, self.capacity)
+
+    def sample(self, k: int, gen: torch.Generator) -> _Sample:
         idx = torch.randint(0, self.size, (k,), generator=gen)
-        return self.obs[idx], self.act[idx]
+        return _Sample(**{name: store[idx] for name, store, _ in self._kept(self.data)})
+
+
+def hidden_features(student: ActorNet, obs: torch.Tensor, layer: int) -> torch.Tensor:
+    """The student's activations after its ``layer``-th hidden layer (ELU included), (B, width)."""
+    z = (obs - student.obs_mean) / (student.obs_std + NORMALIZER_EPS)
+    return student.mlp[: 2 * layer](z)
+
+
+def physics_head(student: ActorNet) -> torch.nn.Linear:
+    """A fresh linear head from the ``ESTIMATE_FROM_LAYER``-th hidden layer to the drawn physics."""
+    width = [m.out_features for m in student.mlp if isinstance(m, torch.nn.Linear)][ESTIMATE_FROM_LAYER - 1]
+    return torch.nn.Linear(width, DRAWN_PHYSICS_DIM)
+
+
+def physics_r2(predicted: torch.Tensor, drawn: torch.Tensor) -> float:
+    """1 - mean squared error / variance of ``drawn`` (B, P), averaged over the P parameters that vary."""
+    var = drawn.var(dim=0, correction=0)
+    varies = var > 1e-12
+    mse = ((predicted - drawn) ** 2).mean(dim=0)
+    return float((1.0 - mse[varies] / var[varies]).mean()) if varies.any() else float("nan")
+
+
+def smoothness_loss(student: ActorNet, obs: torch.Tensor, prev: torch.Tensor, has_prev: torch.Tensor) -> torch.Tensor:
+    """Mean squared action change (rad², per joint) between ``prev`` (B, D) and ``obs`` (B, D), over the
+    rows with ``has_prev`` (B,); zero when none has one."""
+    step = (student(obs[has_prev]) - student(prev[has_prev])) ** 2
+    return step.mean() if step.numel() else obs.new_zeros(())
 
 
 def distill(cfg: DistillCfg, teacher_task: TaskCfg, command: str, show_progress: bool = True) -> DistillReport:
@@ -197,10 +268,19 @@ def distill(cfg: DistillCfg, teacher_task: TaskCfg, command: str, show_progress:
     # The student's normalizer stays the teacher's: the regression moves the weights alone.
     params = [p for n, p in student.named_parameters() if n.startswith("mlp.")]
     optimizer = torch.optim.Adam(params, lr=cfg.learning_rate)
+    head = physics_head(student) if cfg.physics_estimation > 0 else None
     if cfg.resume is not None:
-        optimizer.load_state_dict(saved["optimizer_state_dict"])
-        for group in optimizer.param_groups:  # the saved state carries its run's rate; this run's wins
-            group["lr"] = cfg.learning_rate
+        state = saved["optimizer_state_dict"]
+        if len(state["param_groups"]) > 1:  # a resumed run had a physics head: its group comes second
+            state = {"state": {i: state["state"][i] for i in state["param_groups"][0]["params"] if i in state["state"]},
+                     "param_groups": state["param_groups"][:1]}  # fmt: skip
+        optimizer.load_state_dict(state)
+        if head is not None and "physics_head" in saved:
+            head.load_state_dict(saved["physics_head"])
+    if head is not None:
+        optimizer.add_param_group({"params": list(head.parameters())})
+    for group in optimizer.param_groups:  # a resumed state carries its run's rate; this run's wins
+        group["lr"] = cfg.learning_rate
     record = {
         "task": cfg_to_dict(task_cfg),
         "distill": cfg_to_dict(cfg),
@@ -216,7 +296,11 @@ def distill(cfg: DistillCfg, teacher_task: TaskCfg, command: str, show_progress:
     obs = task.reset()[0]
     clean.reset(np.arange(task.n), _clean_obs(env))
     batch = cfg.num_envs * cfg.num_steps_per_env
-    replay = _Replay(batch * cfg.replay_iterations, task.num_obs, task.num_actions)
+    pairs = cfg.action_smoothness > 0
+    replay = _Replay(batch * cfg.replay_iterations, task.num_obs, task.num_actions, pairs, head is not None)
+    prev_x = torch.zeros(task.n, task.num_obs)
+    prev_u = torch.zeros(task.n, task.num_actions)
+    has_prev = torch.zeros(task.n, dtype=torch.bool)  # False at an episode's first step
     gen = torch.Generator().manual_seed(cfg.seed + start_it)
     curve = open(log_dir / "progress.csv", "a", newline="")
     writer = csv.writer(curve)
@@ -232,6 +316,7 @@ def distill(cfg: DistillCfg, teacher_task: TaskCfg, command: str, show_progress:
             t0 = time.perf_counter()
             succeeded = timed_out = failed = 0.0
             gap = 0.0  # the student's actions against the labels as it stepped, before this iteration's update
+            jump, jumps = 0.0, 0  # the student's action change per step as it stepped (rad², per joint)
             for _ in range(cfg.num_steps_per_env):
                 x = torch.from_numpy(np.asarray(obs, dtype=np.float32))
                 with torch.inference_mode():
@@ -240,10 +325,15 @@ def distill(cfg: DistillCfg, teacher_task: TaskCfg, command: str, show_progress:
                         seen = np.concatenate([seen, task.actor_physics()], axis=1)
                     target = teacher(torch.from_numpy(seen.astype(np.float32)))
                     u = student(x)
-                replay.add(x, target)
+                drawn = torch.from_numpy(np.asarray(task.actor_physics(), dtype=np.float32)) if head else None
+                replay.add(_Sample(x, target, prev_x, has_prev, drawn))
                 gap += float(((u - target) ** 2).mean()) / cfg.num_steps_per_env
+                jump += float(((u - prev_u)[has_prev] ** 2).sum())
+                jumps += int(has_prev.sum()) * task.num_actions
                 out = task.step(u.numpy().astype(np.float64))
                 obs = out.obs
+                prev_x, prev_u = x, u
+                has_prev = ~torch.from_numpy(np.asarray(to_numpy(out.done), dtype=bool))
                 now_clean = _clean_obs(env)
                 clean.push(now_clean)
                 done = to_numpy(out.done)
@@ -255,10 +345,18 @@ def distill(cfg: DistillCfg, teacher_task: TaskCfg, command: str, show_progress:
                     ended = float(to_numpy(out.time_out).sum())
                     succeeded += out.log["Episode/success_fraction"] * ended
                     timed_out += ended
-            losses = []
+            losses, smooth, r2 = [], [], []
             for _ in range(cfg.minibatches):
-                xb, yb = replay.sample(cfg.minibatch_size, gen)
-                loss = torch.nn.functional.mse_loss(student(xb), yb)
+                b = replay.sample(cfg.minibatch_size, gen)
+                loss = torch.nn.functional.mse_loss(student(b.obs), b.act)
+                if pairs:
+                    s_loss = smoothness_loss(student, b.obs, b.prev, b.has_prev)
+                    smooth.append(s_loss.item())
+                    loss = loss + cfg.action_smoothness * s_loss
+                if head is not None:
+                    guess = head(hidden_features(student, b.obs, ESTIMATE_FROM_LAYER))
+                    loss = loss + cfg.physics_estimation * torch.nn.functional.mse_loss(guess, b.physics)
+                    r2.append(physics_r2(guess.detach(), b.physics))
                 optimizer.zero_grad()
                 loss.backward()
                 optimizer.step()
@@ -268,23 +366,28 @@ def distill(cfg: DistillCfg, teacher_task: TaskCfg, command: str, show_progress:
             t1 = time.perf_counter()
             wall = wall_before + (t1 - seg_start)
             loss = float(np.mean(losses))
+            step_rms = (jump / jumps) ** 0.5 if jumps else float("nan")
+            s_mean = float(np.mean(smooth)) if smooth else float("nan")
+            r2_mean = float(np.mean(r2)) if r2 else float("nan")
             success = succeeded / timed_out if timed_out else float("nan")
             writer.writerow(
                 [it, env_steps, f"{wall:.1f}", f"{batch / (t1 - t0):.0f}", f"{loss:.6f}", f"{gap**0.5:.6f}",
-                 f"{success:.4f}", int(timed_out), int(failed), f"{cfg.learning_rate:.2e}"]
+                 f"{success:.4f}", int(timed_out), int(failed), f"{cfg.learning_rate:.2e}", f"{step_rms:.6f}",
+                 f"{s_mean:.6f}", f"{r2_mean:.4f}"]
             )  # fmt: skip
             curve.flush()
             progress.update(
                 bar,
                 completed=it,
-                status=f"{batch / (t1 - t0):,.0f} samples/s  action rmse {gap**0.5:.4f}  success {success:.2f}",
+                status=f"{batch / (t1 - t0):,.0f} samples/s  action rmse {gap**0.5:.4f}  step {step_rms:.3f}  "
+                f"success {success:.2f}" + (f"  physics R² {r2_mean:.2f}" if r2 else ""),
             )
             if time.perf_counter() - last_ckpt >= 60.0 * cfg.checkpoint_every_min:  # the last one follows the loop
-                save_whole(path, student_file(student, record, it, env_steps, wall, optimizer))
+                save_whole(path, student_file(student, record, it, env_steps, wall, optimizer, head))
                 last_ckpt = time.perf_counter()
     curve.close()
     wall = wall_before + (time.perf_counter() - seg_start)
-    save_whole(path, student_file(student, record, it, env_steps, wall, optimizer))
+    save_whole(path, student_file(student, record, it, env_steps, wall, optimizer, head))
     return DistillReport(it, env_steps, wall, path)
 
 
