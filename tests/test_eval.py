@@ -109,6 +109,7 @@ def test_standup_reports_standing_success():
     assert r.summary["standing_success_fraction"] == 0.0  # holding the regular pose never stands up
     assert r.summary["upright_on_hind_feet_fraction"] == 0.0
     assert r.summary["standing_in_last_window_fraction"] == 0.0
+    assert r.summary["standing_time_fraction"] == 0.0
     assert r.summary["fall_rule_spike_fraction"] == 0.0  # at rest on four feet the trunk never jolts
     assert r.summary["final_mode_fraction"]["regular"] == 1.0
     # On four feet, nose level: both hind feet are down, the front ones are not up, the nose is not up.
@@ -151,6 +152,7 @@ def test_the_standing_rollouts_stance_is_averaged_over_the_rollouts_that_stand()
     up = r.summary["stance_of_standing_rollouts"]
     assert up["rollouts"] == round(2 * r.summary["standing_success_fraction"]) == 2  # the shipped policy rises
     assert r.summary["standing_in_last_window_fraction"] == 1.0  # the last step is in the window
+    assert 0.9 < r.summary["standing_time_fraction"] <= 1.0  # kneeling is still: it stays in the mode
     # ... onto its shins (docs/results.md): more than its feet on the ground, so not on its hind legs alone
     assert r.summary["stance_non_foot_contact_n"] > 5.0
     assert r.summary["upright_on_hind_feet_fraction"] == 0.0

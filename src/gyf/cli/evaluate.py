@@ -192,6 +192,11 @@ def run_eval(cmd: EvalCmd) -> None:
             "",
         )
         table.add_row(
+            f"... time in the standing mode after {STANDUP_WITHIN_S:g} s",
+            f"{100 * s['standing_time_fraction']:.1f} %",
+            "",
+        )
+        table.add_row(
             f"trunk |a| past the planner's fall rule ({FALL_ACC_M_S2:g} m/s²) after {STANDUP_WITHIN_S:g} s",
             f"{100 * s['fall_rule_spike_fraction']:.1f} %",
             "",

@@ -124,6 +124,7 @@ def run_rollouts(
     final_mode = np.zeros(rollouts, dtype=np.int64)
     upright_end = np.zeros(rollouts, dtype=bool)  # standup: on the hind legs at the end (a foot may be mid-step)
     in_window = np.zeros(rollouts, dtype=bool)  # standup: in the standing mode at some step of STANDING_WINDOW_S
+    time_standing = np.zeros(rollouts)  # standup: share of the steps after STANDUP_WITHIN_S in the standing mode
     spiked = np.zeros(rollouts, dtype=bool)  # standup: the trunk's |a| passed the fall rule after 2 s
     end_conditions = {name: np.zeros(rollouts, dtype=bool) for name in STANDING_CONDITIONS}  # at the last step
     unstable_all = np.zeros(rollouts, dtype=bool)
@@ -149,6 +150,7 @@ def run_rollouts(
             standing_by = np.zeros(batch, dtype=bool)
             falling = np.ones(batch, dtype=bool)
             standing_late = np.zeros(batch, dtype=bool)
+            standing_steps = np.zeros(batch, dtype=np.int64)
             spike = np.zeros(batch, dtype=bool)
             if record_states:
                 qpos_all[sl, 0], ball_all[sl, 0] = env.sim.qpos[:k, :19], ~env.ball_gone[:k]
@@ -177,10 +179,11 @@ def run_rollouts(
                     qpos_all[sl, step + 1], ball_all[sl, step + 1] = env.sim.qpos[:k, :19], ~env.ball_gone[:k]
                 if scenario == "standup" and step >= standup_steps:
                     spike |= peak_acc_magnitude(acc) > FALL_ACC_M_S2
-                if step < standup_steps or step >= window_from:
-                    standing_now = env.modes() == Mode.STANDING  # classified once for both spans
+                if scenario == "standup":
+                    standing_now = env.modes() == Mode.STANDING  # classified once for every span
                     standing_by |= standing_now & (step < standup_steps)
                     standing_late |= standing_now & (step >= window_from)
+                    standing_steps += standing_now & (step >= standup_steps)
             ok = ~bad[:k]
             res, paper_res = safety.result(trunk_mass), paper.result()
             for key in METRIC_KEYS:
@@ -194,6 +197,7 @@ def run_rollouts(
             peak_body[sl] = safety.peak_body[:k]
             stood_up[sl] = standing_by[:k]
             in_window[sl] = ok & standing_late[:k]
+            time_standing[sl] = standing_steps[:k] / max(steps - standup_steps, 1)
             spiked[sl] = spike[:k]
             unstable_all[sl] = bad[:k]
             progress.update(task, advance=k)
@@ -212,6 +216,9 @@ def run_rollouts(
         summary["standing_success_fraction"] = float(success[ok].mean()) if ok.any() else 0.0
         window = stood_up & in_window
         summary["standing_in_last_window_fraction"] = float(window[ok].mean()) if ok.any() else 0.0
+        # On two point feet a robot balancing by small steps drops out of the mode for a control step
+        # at a time; the verdict at one instant then reads about this share.
+        summary["standing_time_fraction"] = float(time_standing[ok].mean()) if ok.any() else 0.0
         # The standing mode wants both hind feet down and the robot settled at the last step; on two
         # point feet the pitch is balanced by stepping. Up in time and, at the end, still on the hind
         # legs with nothing else on the ground (over the last step), whether or not a foot is mid-step:
