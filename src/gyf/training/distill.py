@@ -87,8 +87,8 @@ class DistillCfg:
     action_smoothness: float = 0.0
     """Weight of a temporal smoothness term (Mysore et al. 2021, CAPS): the mean squared change of the
     student's action between consecutive steps of an episode, both recomputed, added to the regression
-    loss. The labels of a balancing teacher jump by tenths of a radian each step; those jumps shake the
-    hind legs' contacts loose on the randomized robots (docs/training.md)."""
+    loss. Off by default: the working policy balances by jumps of tenths of a radian a step, and a
+    weight that shrinks them makes its student fall (docs/training.md, sm runs)."""
     physics_estimation: float = 0.0
     """Weight of an auxiliary loss: a linear head on the student's second hidden layer regresses the
     physics its robot was drawn with (``drawn_physics``), so that the layers the actions read encode
