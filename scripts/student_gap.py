@@ -32,17 +32,19 @@ import torch
 
 from gyf.cli.train import teacher_task_cfg
 from gyf.controllers.handover import scenario_driver
-from gyf.controllers.policy import NORMALIZER_EPS, load_actor
+from gyf.controllers.policy import load_actor
 from gyf.sim.arrays import vec_norm
-from gyf.sim.randomization import DRAWN_PHYSICS, drawn_physics
+from gyf.sim.batch_sim import CONTROL_DT_S
+from gyf.sim.randomization import DRAWN_PHYSICS, NOMINAL_FRICTION, drawn_physics
 from gyf.tasks.fall_env import EnvCfg, FallEnv
 from gyf.tasks.modes import Mode
 from gyf.tasks.observations import FOOT_CONTACT_THRESHOLD_N
 from gyf.tasks.registry import task_for
 from gyf.tasks.scenarios import get_scenario
-from gyf.training.distill import DistillCfg, hidden_features, student_task_cfg, teacher_actor
+from gyf.tasks.starts import STANDUP_HORIZON_S
+from gyf.training.distill import DistillCfg, actions_and_features, student_task_cfg, teacher_actor
 
-STANDUP_STEPS = 600  # 12 s at 50 Hz
+STANDUP_STEPS = int(round(STANDUP_HORIZON_S / CONTROL_DT_S))
 HIDDEN = {
     "nothing": (),
     "everything": tuple(range(len(DRAWN_PHYSICS))),
@@ -67,7 +69,7 @@ def teacher_time_in_mode(ckpt: Path, rollouts: int, seed: int) -> None:
         noise=replace(cfg.env.noise, enabled=False),
         randomization=replace(cfg.env.randomization, enabled=True),
     )
-    cfg = replace(cfg, env=env, scenario="standup", episode_s=12.0, actor_sees_physics=False)
+    cfg = replace(cfg, env=env, scenario="standup", episode_s=STANDUP_HORIZON_S, actor_sees_physics=False)
     for name, hidden in HIDDEN.items():
         mask = np.ones(len(DRAWN_PHYSICS), dtype=np.float32)
         mask[list(hidden)] = 0.0
@@ -93,10 +95,10 @@ def history_r2(student_file: Path, teacher: Path, envs: int, seed: int) -> None:
     for t in range(300):
         x = torch.from_numpy(np.asarray(obs, dtype=np.float32))
         with torch.inference_mode():
-            u = student(x)
+            u, last_hidden = actions_and_features(student, x, 3)
             if t >= 60 and t % 3 == 0:
-                xs.append((x - student.obs_mean) / (student.obs_std + NORMALIZER_EPS))
-                hs.append(hidden_features(student, x, 3))
+                xs.append(student.normalize(x))
+                hs.append(last_hidden)
                 ys.append(torch.from_numpy(np.asarray(task.actor_physics(), dtype=np.float32)))
         obs = task.step(u.numpy().astype(np.float64)).obs
     x, h, y = torch.cat(xs), torch.cat(hs), torch.cat(ys)
@@ -126,7 +128,7 @@ def history_r2(student_file: Path, teacher: Path, envs: int, seed: int) -> None:
 
 
 # The average robot's value of each ``RandomizationCfg`` field (randomization off).
-AVERAGE = {"friction": (1.0, 1.0), "restitution": (0.0, 0.0), "kp_scale": (1.0, 1.0), "kd_scale": (1.0, 1.0),
+AVERAGE = {"friction": (NOMINAL_FRICTION, NOMINAL_FRICTION), "restitution": (0.0, 0.0), "kp_scale": (1.0, 1.0), "kd_scale": (1.0, 1.0),
            "trunk_mass_delta_kg": (0.0, 0.0), "trunk_com_shift_m": 0.0}  # fmt: skip
 
 

@@ -112,8 +112,8 @@ def test_the_smoothness_loss_is_the_mean_squared_action_step_over_the_pairs():
     with torch.no_grad():
         a, b = net(obs), net(prev)
         by_hand = (((a[0] - b[0]) ** 2).sum() + ((a[2] - b[2]) ** 2).sum()) / (2 * 12)
-        torch.testing.assert_close(smoothness_loss(net, obs, prev, has_prev), by_hand)
-        assert float(smoothness_loss(net, obs, prev, torch.zeros(4, dtype=torch.bool))) == 0.0
+        torch.testing.assert_close(smoothness_loss(net, a, prev, has_prev), by_hand)
+        assert float(smoothness_loss(net, a, prev, torch.zeros(4, dtype=torch.bool))) == 0.0
 
 
 def test_a_smoothness_weight_makes_the_student_step_less(tmp_path):

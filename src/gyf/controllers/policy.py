@@ -36,8 +36,12 @@ class ActorNet(nn.Module):
         layers.append(nn.Linear(dims[-1], num_actions))
         self.mlp = nn.Sequential(*layers)
 
+    def normalize(self, obs: torch.Tensor) -> torch.Tensor:
+        """obs (n, D) as the MLP reads it."""
+        return (obs - self.obs_mean) / (self.obs_std + NORMALIZER_EPS)
+
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.mlp((obs - self.obs_mean) / (self.obs_std + NORMALIZER_EPS))
+        return self.mlp(self.normalize(obs))
 
 
 def policy_file_from_checkpoint(checkpoint: dict, command: str) -> dict:

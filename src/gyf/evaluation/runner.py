@@ -177,9 +177,9 @@ def run_rollouts(
                 obs = out.obs_history
                 if record_states:
                     qpos_all[sl, step + 1], ball_all[sl, step + 1] = env.sim.qpos[:k, :19], ~env.ball_gone[:k]
-                if scenario == "standup" and step >= standup_steps:
-                    spike |= peak_acc_magnitude(acc) > FALL_ACC_M_S2
                 if scenario == "standup":
+                    if step >= standup_steps:
+                        spike |= peak_acc_magnitude(acc) > FALL_ACC_M_S2
                     standing_now = env.modes() == Mode.STANDING  # classified once for every span
                     standing_by |= standing_now & (step < standup_steps)
                     standing_late |= standing_now & (step >= window_from)

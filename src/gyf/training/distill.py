@@ -28,7 +28,6 @@ import numpy as np
 import torch
 
 from gyf.controllers.policy import (
-    NORMALIZER_EPS,
     ActorNet,
     actor_from_policy_file,
     load_actor,
@@ -153,11 +152,16 @@ def student_task_cfg(cfg: DistillCfg, teacher_task: TaskCfg) -> TaskCfg:
     return replace(teacher_task, env=env, actor_sees_physics=False)
 
 
+def hidden_widths(student: ActorNet) -> list[int]:
+    """The widths of the student's hidden layers."""
+    return [m.out_features for m in student.mlp if isinstance(m, torch.nn.Linear)][:-1]
+
+
 def student_file(
     student: ActorNet, record: dict, iteration: int, env_steps: int, wall_s: float, optimizer, head=None
 ) -> dict:
     """A policy file (``controllers/policy.py``) with what a resumed run needs besides (the physics head)."""
-    hidden = [m.out_features for m in student.mlp if isinstance(m, torch.nn.Linear)][:-1]
+    hidden = hidden_widths(student)
     extra = {"physics_head": {k: v.detach().clone() for k, v in head.state_dict().items()}} if head else {}
     return {
         **extra,
@@ -222,16 +226,16 @@ class _Replay:
         return _Sample(**{name: store[idx] for name, store, _ in self._kept(self.data)})
 
 
-def hidden_features(student: ActorNet, obs: torch.Tensor, layer: int) -> torch.Tensor:
-    """The student's activations after its ``layer``-th hidden layer (ELU included), (B, width)."""
-    z = (obs - student.obs_mean) / (student.obs_std + NORMALIZER_EPS)
-    return student.mlp[: 2 * layer](z)
+def actions_and_features(student: ActorNet, obs: torch.Tensor, layer: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """One forward pass: the student's actions (B, 12) and its activations after its ``layer``-th hidden
+    layer (ELU included), (B, width)."""
+    features = student.mlp[: 2 * layer](student.normalize(obs))
+    return student.mlp[2 * layer :](features), features
 
 
 def physics_head(student: ActorNet) -> torch.nn.Linear:
     """A fresh linear head from the ``ESTIMATE_FROM_LAYER``-th hidden layer to the drawn physics."""
-    width = [m.out_features for m in student.mlp if isinstance(m, torch.nn.Linear)][ESTIMATE_FROM_LAYER - 1]
-    return torch.nn.Linear(width, DRAWN_PHYSICS_DIM)
+    return torch.nn.Linear(hidden_widths(student)[ESTIMATE_FROM_LAYER - 1], DRAWN_PHYSICS_DIM)
 
 
 def physics_r2(predicted: torch.Tensor, drawn: torch.Tensor) -> float:
@@ -242,11 +246,14 @@ def physics_r2(predicted: torch.Tensor, drawn: torch.Tensor) -> float:
     return float((1.0 - mse[varies] / var[varies]).mean()) if varies.any() else float("nan")
 
 
-def smoothness_loss(student: ActorNet, obs: torch.Tensor, prev: torch.Tensor, has_prev: torch.Tensor) -> torch.Tensor:
-    """Mean squared action change (rad², per joint) between ``prev`` (B, D) and ``obs`` (B, D), over the
-    rows with ``has_prev`` (B,); zero when none has one."""
-    step = (student(obs[has_prev]) - student(prev[has_prev])) ** 2
-    return step.mean() if step.numel() else obs.new_zeros(())
+def smoothness_loss(
+    student: ActorNet, actions: torch.Tensor, prev: torch.Tensor, has_prev: torch.Tensor
+) -> torch.Tensor:
+    """Mean squared action change (rad², per joint) from the student's actions on ``prev`` (B, D) to
+    ``actions`` (B, 12), its actions one step later, over the rows with ``has_prev`` (B,); zero when
+    none has one."""
+    step = (actions[has_prev] - student(prev[has_prev])) ** 2
+    return step.mean() if step.numel() else actions.new_zeros(())
 
 
 def distill(cfg: DistillCfg, teacher_task: TaskCfg, command: str, show_progress: bool = True) -> DistillReport:
@@ -319,24 +326,24 @@ def distill(cfg: DistillCfg, teacher_task: TaskCfg, command: str, show_progress:
             jump, jumps = 0.0, 0  # the student's action change per step as it stepped (rad², per joint)
             for _ in range(cfg.num_steps_per_env):
                 x = torch.from_numpy(np.asarray(obs, dtype=np.float32))
+                drawn = np.asarray(task.actor_physics(), dtype=np.float32) if teacher_physics or head else None
                 with torch.inference_mode():
                     seen = clean.flat()
                     if teacher_physics:
-                        seen = np.concatenate([seen, task.actor_physics()], axis=1)
+                        seen = np.concatenate([seen, drawn], axis=1)
                     target = teacher(torch.from_numpy(seen.astype(np.float32)))
                     u = student(x)
-                drawn = torch.from_numpy(np.asarray(task.actor_physics(), dtype=np.float32)) if head else None
-                replay.add(_Sample(x, target, prev_x, has_prev, drawn))
+                replay.add(_Sample(x, target, prev_x, has_prev, torch.from_numpy(drawn) if head else None))
                 gap += float(((u - target) ** 2).mean()) / cfg.num_steps_per_env
                 jump += float(((u - prev_u)[has_prev] ** 2).sum())
                 jumps += int(has_prev.sum()) * task.num_actions
                 out = task.step(u.numpy().astype(np.float64))
                 obs = out.obs
+                done = to_numpy(out.done)
                 prev_x, prev_u = x, u
-                has_prev = ~torch.from_numpy(np.asarray(to_numpy(out.done), dtype=bool))
+                has_prev = ~torch.from_numpy(np.asarray(done, dtype=bool))
                 now_clean = _clean_obs(env)
                 clean.push(now_clean)
-                done = to_numpy(out.done)
                 if done.any():
                     ids = np.nonzero(done)[0]
                     clean.reset(ids, now_clean[ids])
@@ -348,13 +355,14 @@ def distill(cfg: DistillCfg, teacher_task: TaskCfg, command: str, show_progress:
             losses, smooth, r2 = [], [], []
             for _ in range(cfg.minibatches):
                 b = replay.sample(cfg.minibatch_size, gen)
-                loss = torch.nn.functional.mse_loss(student(b.obs), b.act)
+                actions, features = actions_and_features(student, b.obs, ESTIMATE_FROM_LAYER)
+                loss = torch.nn.functional.mse_loss(actions, b.act)
                 if pairs:
-                    s_loss = smoothness_loss(student, b.obs, b.prev, b.has_prev)
+                    s_loss = smoothness_loss(student, actions, b.prev, b.has_prev)
                     smooth.append(s_loss.item())
                     loss = loss + cfg.action_smoothness * s_loss
                 if head is not None:
-                    guess = head(hidden_features(student, b.obs, ESTIMATE_FROM_LAYER))
+                    guess = head(features)
                     loss = loss + cfg.physics_estimation * torch.nn.functional.mse_loss(guess, b.physics)
                     r2.append(physics_r2(guess.detach(), b.physics))
                 optimizer.zero_grad()
